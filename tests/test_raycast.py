@@ -97,3 +97,27 @@ def test_scanspec_sanitize_rep117():
     assert ScanSpec(n_beams=4, range_max=10.0, invalid_fill=0.0).sanitize(np.array([np.nan, 1, 2, 3]))[0] == 0.0
     with pytest.raises(ValueError, match="expected"):
         spec.sanitize(np.zeros(5))
+
+
+def test_serial_and_parallel_builds_have_their_own_cache_entries_and_keep_torch_threads():
+    """numba caches by function name, not by `parallel`: shared names made the serial build
+    load the parallel code, whose OpenMP start-up reset torch to all cores (a 40x slower
+    navigator step). Small batches must run serial code and leave torch's threads alone."""
+    import torch
+
+    from semnav.sensors import raycast
+
+    for serial, parallel in ((raycast._cast_grid_serial, raycast._cast_grid_parallel),
+                             (raycast._nearest_serial, raycast._nearest_parallel)):
+        assert serial.py_func.__qualname__ != parallel.py_func.__qualname__
+        assert not serial.targetoptions.get("parallel") and parallel.targetoptions.get("parallel")
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        caster = RayCaster(square_room(5.0), SPEC)
+        points = np.random.default_rng(0).uniform(-4, 4, (25, 2))
+        caster.scan(points, np.zeros(25))
+        caster.min_distance(points)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)

@@ -9,6 +9,8 @@ segment) that the fast one is tested against.
 
 from __future__ import annotations
 
+import types
+
 import numpy as np
 from numba import njit, prange
 
@@ -230,10 +232,24 @@ def _nearest_in_neighbourhood_py(points, seg, cell_start, cell_items, x0, y0, ce
 # mission batch, one Gym env) the thread pool's start-up dominates, by 50x on a busy
 # 2-core machine; prange runs as a plain loop in the serial build.
 PARALLEL_MIN_RAYS = 8192
-_cast_grid_parallel = njit(cache=True, parallel=True)(_cast_grid_py)
-_cast_grid_serial = njit(cache=True)(_cast_grid_py)
-_nearest_parallel = njit(cache=True, parallel=True)(_nearest_in_neighbourhood_py)
-_nearest_serial = njit(cache=True)(_nearest_in_neighbourhood_py)
+
+
+def _build(py_func, parallel: bool):
+    """A cached njit build of a copy of `py_func` under its own name. numba's on-disk cache
+    is keyed by the function's name and signature, not by `parallel`: two builds of one
+    function share an entry, and the serial one then loads the parallel machine code,
+    whose OpenMP start-up also resets torch's thread count (measured: 1.4 ms per call
+    for 25 robots instead of 4 us, and 2 torch threads fighting in every navigator step)."""
+    twin = types.FunctionType(py_func.__code__, py_func.__globals__, py_func.__name__, py_func.__defaults__,
+                              py_func.__closure__)
+    twin.__qualname__ = f"{py_func.__qualname__}_{'parallel' if parallel else 'serial'}"
+    return njit(cache=True, parallel=parallel)(twin)
+
+
+_cast_grid_parallel = _build(_cast_grid_py, parallel=True)
+_cast_grid_serial = _build(_cast_grid_py, parallel=False)
+_nearest_parallel = _build(_nearest_in_neighbourhood_py, parallel=True)
+_nearest_serial = _build(_nearest_in_neighbourhood_py, parallel=False)
 
 
 def _cast_grid(origins, yaws, angles, *rest):
