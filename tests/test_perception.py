@@ -25,7 +25,7 @@ from semnav.sensors.scan import ScanSpec
 from semnav.vocabulary import BEHAVIOUR_ID, BEHAVIOURS
 
 SPEC = ScanSpec()
-TINY = PerceptionConfig(DataConfig(seeds=(0,), robots=12, steps=250),
+TINY = PerceptionConfig(DataConfig(towns=("suburban",), seeds=(0,), robots=12, steps=250),
                         VAEConfig(epochs=3, batch_size=256, beta=1e-4),
                         ClusterConfig(fit_points=2500, min_cluster_size=10, min_samples=5))
 
@@ -57,12 +57,58 @@ def blobs(n: int, seed: int) -> np.ndarray:
 # --- VAE -----------------------------------------------------------------------------
 def test_vae_loss_falls_and_beats_the_mean_scan(tiny_data):
     x = normalise(tiny_data["scans"], SPEC)
-    model, hist = train_vae(x, VAEConfig(epochs=5, batch_size=64, beta=1e-4), progress=False)
+    model, hist = train_vae(x, VAEConfig(epochs=5, batch_size=64, beta=1e-4), progress=False,
+                            labels=tiny_data["behaviour"])
     assert hist["train/mse"][-1] < 0.75 * hist["train/mse"][0]
     assert hist["val/mse"][-1] < 0.75 * hist["val/mse"][0]
     # A constant prediction (the mean scan) is the trivial baseline the VAE must beat.
     assert hist["val/mse"][-1] < 0.7 * float(np.mean((x - x.mean(axis=0)) ** 2))
     assert all(np.isfinite(hist["train/kl"]))
+
+
+def test_label_guidance_separates_behaviours_in_the_latent(tiny_data):
+    """With label_weight > 0 the cross-entropy falls, and behaviours become separable in the
+    16-D latent: a nearest-centroid rule on held-back scans beats the unguided latent's
+    (macro recall)."""
+    x = normalise(tiny_data["scans"], SPEC)
+    y = tiny_data["behaviour"]
+    gen = np.random.default_rng(0)
+    test = gen.random(len(x)) < 0.2
+
+    def centroid_accuracy(cfg):
+        model, hist = train_vae(x[~test], cfg, progress=False, labels=y[~test])
+        with torch.inference_mode():
+            z = model.encode(torch.from_numpy(x))[0].numpy()
+        present = np.unique(y[~test])
+        centres = np.stack([z[~test][y[~test] == c].mean(axis=0) for c in present])
+        pred = present[np.argmin(((z[test][:, None] - centres[None]) ** 2).sum(-1), axis=1)]
+        recall = [np.mean(pred[y[test] == c] == c) for c in present if (y[test] == c).any()]
+        return float(np.mean(recall)), hist
+
+    guided, hist = centroid_accuracy(VAEConfig(epochs=6, batch_size=64, label_weight=0.1))
+    plain, plain_hist = centroid_accuracy(VAEConfig(epochs=6, batch_size=64, label_weight=0.0))
+    assert hist["train/ce"][-1] < 0.6 * hist["train/ce"][0]
+    assert all(v == 0.0 for v in plain_hist["train/ce"])
+    assert guided > plain + 0.05  # measured: 0.66 against 0.56
+
+
+def test_label_guidance_needs_labels_and_a_non_negative_weight():
+    with pytest.raises(SemnavError, match="label_weight"):
+        VAEConfig(label_weight=-1.0)
+    with pytest.raises(SemnavError, match="one behaviour label per training scan"):
+        train_vae(np.random.default_rng(0).random((64, 36)).astype(np.float32), VAEConfig(label_weight=0.01),
+                  progress=False)
+
+
+def test_config_of_a_model_from_before_label_guidance_and_town_lists_still_loads():
+    d = PerceptionConfig().to_dict()
+    d["data"].pop("towns")
+    d["data"]["town"] = "suburban"
+    d["vae"].pop("label_weight")
+    old = PerceptionConfig.from_dict(d)
+    assert old.data.towns == ("suburban",) and old.vae.label_weight == 0.0
+    with pytest.raises(SemnavError, match="towns"):
+        DataConfig(towns=("atlantis",))
 
 
 def test_beta_zero_is_a_deterministic_autoencoder():

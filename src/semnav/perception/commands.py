@@ -20,13 +20,17 @@ def register(sub) -> None:
     t = ps.add_parser("train", help="collect scans, train the VAE, cluster, propose the label map",
                       description="Train a perception model folder end to end (a few minutes on a CPU).")
     t.add_argument("--out", required=True, help="model folder to write (replaced atomically)")
-    t.add_argument("--town", default=d.town, help="training town (default %(default)s)")
+    t.add_argument("--towns", nargs="+", default=list(d.towns),
+                   help="training towns, each driven at every seed (default %(default)s)")
     t.add_argument("--seeds", type=non_negative_int, nargs="+", default=list(d.seeds), help="town seeds")
     t.add_argument("--robots", type=positive_int, default=d.robots, help="robots per seed (default %(default)s)")
     t.add_argument("--steps", type=positive_int, default=d.steps, help="0.1 s steps per robot (default %(default)s)")
     t.add_argument("--epochs", type=positive_int, default=v.epochs, help="VAE epochs (default %(default)s)")
     t.add_argument("--beta", type=non_negative_float, default=v.beta,
                    help="KL weight; 0 = plain autoencoder (default %(default)s)")
+    t.add_argument("--label-weight", type=non_negative_float, default=v.label_weight,
+                   help="weight of the label-guidance cross-entropy on the latent; 0 = unsupervised "
+                        "(default %(default)s)")
     t.add_argument("--latent", type=positive_int, default=v.latent_dim, help="latent size (default %(default)s)")
     t.add_argument("--fit-points", type=positive_int, default=c.fit_points,
                    help="embeddings HDBSCAN is fitted on (default %(default)s)")
@@ -87,8 +91,8 @@ def _train(args) -> int:
     from semnav.perception.train import train_perception
 
     cfg = PerceptionConfig(
-        DataConfig(town=args.town, seeds=tuple(args.seeds), robots=args.robots, steps=args.steps),
-        VAEConfig(epochs=args.epochs, beta=args.beta, latent_dim=args.latent),
+        DataConfig(towns=tuple(args.towns), seeds=tuple(args.seeds), robots=args.robots, steps=args.steps),
+        VAEConfig(epochs=args.epochs, beta=args.beta, latent_dim=args.latent, label_weight=args.label_weight),
         ClusterConfig(fit_points=args.fit_points, balance=not args.no_balance, min_cluster_size=args.min_cluster_size,
                       min_samples=args.min_samples, cluster_selection_method=args.selection,
                       fallback_quantile=args.fallback_quantile, fallback_factor=args.fallback_factor))
@@ -102,9 +106,9 @@ def _train(args) -> int:
 
 def _train_command(args) -> str:
     """The full command that rebuilds this model (recorded in its manifest)."""
-    parts = ["semnav perception train", f"--out {args.out}", f"--town {args.town}",
+    parts = ["semnav perception train", f"--out {args.out}", "--towns " + " ".join(args.towns),
              "--seeds " + " ".join(map(str, args.seeds)), f"--robots {args.robots}", f"--steps {args.steps}",
-             f"--epochs {args.epochs}", f"--beta {args.beta}", f"--latent {args.latent}",
+             f"--epochs {args.epochs}", f"--beta {args.beta}", f"--label-weight {args.label_weight}", f"--latent {args.latent}",
              f"--fit-points {args.fit_points}", f"--min-cluster-size {args.min_cluster_size}",
              f"--min-samples {args.min_samples}", f"--selection {args.selection}",
              f"--fallback-quantile {args.fallback_quantile}", f"--fallback-factor {args.fallback_factor}"]

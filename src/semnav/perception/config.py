@@ -15,7 +15,9 @@ from semnav.errors import ConfigError
 class DataConfig:
     """Which simulated drives the training scans come from (semnav.sim.collect)."""
 
-    town: str = "suburban"  # training town (paper IV-B: one environment with every landmark)
+    # Training towns, each driven at every seed: the paper's one environment with every
+    # landmark (suburban), plus domain-randomised towns (semnav.world.towns, `varied`).
+    towns: tuple[str, ...] = ("suburban", "varied")
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4, 5)  # town seeds driven for training
     robots: int = 48  # robots driven per seed
     steps: int = 600  # control steps (0.1 s) per robot and seed
@@ -24,6 +26,10 @@ class DataConfig:
     def __post_init__(self) -> None:
         if not self.seeds:
             raise ConfigError("DataConfig.seeds must name at least one town seed")
+        from semnav.world.towns import TOWNS
+
+        if not self.towns or any(t not in TOWNS for t in self.towns):
+            raise ConfigError(f"DataConfig.towns must name towns among {', '.join(TOWNS)}, got {self.towns}")
         if self.robots <= 0 or self.steps <= 0:
             raise ConfigError(f"DataConfig.robots and .steps must be positive, got {self.robots}, {self.steps}")
 
@@ -38,6 +44,8 @@ class VAEConfig:
     hidden: int = 64  # units of the dense layer between the convs and the latent
     beta: float = 0.0  # weight of the KL term; 0 gives a plain (deterministic) autoencoder (see README)
     kl_warmup: float = 0.5  # share of training over which the KL weight ramps 0 -> beta (against collapse)
+    label_weight: float = 0.01  # weight of a class-balanced cross-entropy from the latent mean to the
+    #                            simulator's behaviour labels; 0 = purely unsupervised (the paper)
     epochs: int = 15  # passes over the training scans
     batch_size: int = 512  # scans per gradient step
     lr: float = 2e-3  # Adam learning rate
@@ -55,6 +63,8 @@ class VAEConfig:
             raise ConfigError(f"VAEConfig.kl_warmup must be a share of training in [0, 1], got {self.kl_warmup}")
         if self.epochs <= 0 or self.batch_size <= 0 or self.lr <= 0:
             raise ConfigError("VAEConfig.epochs, .batch_size and .lr must be positive")
+        if not self.label_weight >= 0:
+            raise ConfigError(f"VAEConfig.label_weight must be >= 0, got {self.label_weight}")
 
     @property
     def kind(self) -> str:
@@ -104,4 +114,8 @@ class PerceptionConfig:
     def from_dict(cls, d: dict) -> "PerceptionConfig":
         def tup(x: dict) -> dict:
             return {k: tuple(v) if isinstance(v, list) else v for k, v in x.items()}
-        return cls(DataConfig(**tup(d["data"])), VAEConfig(**tup(d["vae"])), ClusterConfig(**tup(d["cluster"])))
+        data = tup(d["data"])
+        if "town" in data:  # models written before training towns became a list
+            data["towns"] = (data.pop("town"),)
+        vae = {"label_weight": 0.0, **tup(d["vae"])}  # models from before label guidance had none
+        return cls(DataConfig(**data), VAEConfig(**vae), ClusterConfig(**tup(d["cluster"])))

@@ -28,7 +28,10 @@ def collect_scans(town: str, seeds: tuple[int, ...] | list[int], robots: int, st
 
 
 def training_scans(cfg: DataConfig, spec: ScanSpec = ScanSpec(), progress: bool = True) -> dict[str, np.ndarray]:
-    return collect_scans(cfg.town, cfg.seeds, cfg.robots, cfg.steps, cfg.collect_seed, spec, progress)
+    """Every training town driven at every seed, concatenated in the order of cfg.towns."""
+    parts = [collect_scans(t, cfg.seeds, cfg.robots, cfg.steps, cfg.collect_seed, spec, progress)
+             for t in cfg.towns]
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
 
 def normalise(scans: np.ndarray, spec: ScanSpec) -> np.ndarray:

@@ -22,14 +22,19 @@ def _save(fig, path: str | Path) -> None:
 
 
 def loss_curve(history: dict[str, list[float]], path: str | Path, title: str = "VAE training") -> None:
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    guided = any(v > 0 for v in history.get("train/ce", []))
+    fig, axes = plt.subplots(1, 3 if guided else 2, figsize=(13.5 if guided else 9, 3.4))
     epochs = np.arange(1, len(history["train/mse"]) + 1)
     for split in ("train", "val"):
         axes[0].plot(epochs, history[f"{split}/mse"], marker="o", label=f"{split} MSE")
         axes[1].plot(epochs, history[f"{split}/kl"], marker="o", label=f"{split} KL")
+        if guided:
+            axes[2].plot(epochs, history[f"{split}/ce"], marker="o", label=f"{split} label CE")
     axes[0].set_yscale("log")
     axes[0].set_ylabel("reconstruction MSE (normalised range$^2$)")
     axes[1].set_ylabel("KL to N(0, I) (nats)")
+    if guided:
+        axes[2].set_ylabel("label-guidance cross-entropy (nats)")
     for ax in axes:
         ax.set_xlabel("epoch")
         ax.legend()

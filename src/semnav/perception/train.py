@@ -85,7 +85,7 @@ def train_perception(cfg: PerceptionConfig, out: str | Path, spec: ScanSpec = Sc
     else:
         from semnav.perception.vae import state_arrays, train_vae
 
-        model, history = train_vae(x, cfg.vae, progress=progress)
+        model, history = train_vae(x, cfg.vae, progress=progress, labels=y)
         weights = state_arrays(model)
     encoder = NumpyEncoder(weights, spec.n_beams, cfg.vae)
     z = embed_all(encoder, x)

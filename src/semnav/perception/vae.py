@@ -14,6 +14,14 @@ and no noise is drawn. The KL weight ramps linearly from 0 to beta over the firs
 `kl_warmup` share of the gradient steps: with the full weight from the start, the
 encoder collapses onto the prior before the decoder has learned to use the latent, and
 the model sits at the mean scan (seen on small data sets).
+
+Label guidance (`label_weight` > 0, simulation only): a small head reads the behaviour
+from the latent mean, and its class-balanced cross-entropy joins the loss, so that scans
+of different behaviours that reconstruct alike are pulled apart in the latent space the
+clusters are found in. Balanced (each behaviour weighted by its inverse frequency) because
+macro recall is the target and a bridge exit is ~1% of driving. The clusters and the label
+map are still found and proposed exactly as without it; the head itself is never used to
+classify.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ from tqdm import tqdm
 
 from semnav.errors import ConfigError
 from semnav.perception.config import VAEConfig
+from semnav.vocabulary import N_BEHAVIOURS
 
 LOGVAR_INIT = -6.0  # initial log-variance of the posterior
 
@@ -62,6 +71,9 @@ class ConvVAE(nn.Module):
             nn.Conv1d(a, b, cfg.kernel, padding=pad, padding_mode="circular")
             for a, b in zip(rev, rev[1:] + [1]))
         self.upsample = [i < len(rev) - 1 for i in range(len(rev))]
+        if cfg.label_weight > 0:
+            self.label_head = nn.Sequential(nn.Linear(cfg.latent_dim, cfg.hidden), nn.ReLU(),
+                                            nn.Linear(cfg.hidden, N_BEHAVIOURS))
         # Start with a small posterior spread (sigma ~ 0.05): with sigma ~ 1 at
         # initialisation the sampled z is noise that swamps the still-small means, the
         # decoder learns to ignore z and outputs the mean scan (posterior collapse).
@@ -95,33 +107,53 @@ class ConvVAE(nn.Module):
             z = mu
         return self.decode(z), mu, logvar
 
-    def loss(self, x: torch.Tensor, beta: float | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(total, mse, kl): mse averaged over beams and scans, kl summed over D and averaged
-        over scans; total = mse + beta * kl (beta defaults to the configured one)."""
+    def loss(self, x: torch.Tensor, beta: float | None = None, labels: torch.Tensor | None = None,
+             class_weight: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(total, mse, kl, ce): mse averaged over beams and scans, kl summed over D and averaged
+        over scans, ce the class-weighted cross-entropy of the label head (0 without labels);
+        total = mse + beta * kl + label_weight * ce (beta defaults to the configured one)."""
         beta = self.cfg.beta if beta is None else beta
         recon, mu, logvar = self(x)
         mse = torch.mean((recon - x) ** 2)
         kl = torch.mean(-0.5 * torch.sum(1 + logvar - mu ** 2 - logvar.exp(), dim=1))
         total = mse + beta * kl if self.cfg.beta > 0 else mse
-        return total, mse, kl
+        ce = torch.zeros(())
+        if self.cfg.label_weight > 0 and labels is not None:
+            ce = nn.functional.cross_entropy(self.label_head(mu), labels, weight=class_weight)
+            total = total + self.cfg.label_weight * ce
+        return total, mse, kl, ce
 
 
-def train_vae(x: np.ndarray, cfg: VAEConfig, val_share: float = 0.05,
-              progress: bool = True) -> tuple[ConvVAE, dict[str, list[float]]]:
-    """Train on normalised scans x (N, L) in [0, 1]; returns the model (eval mode) and the
-    per-epoch history of train/val total, mse and kl."""
+def balanced_class_weight(labels: np.ndarray) -> torch.Tensor:
+    """Inverse-frequency weights over the vocabulary, mean 1 over the behaviours present."""
+    counts = np.bincount(labels, minlength=N_BEHAVIOURS).astype(float)
+    w = np.where(counts > 0, 1.0 / np.maximum(counts, 1.0), 0.0)
+    return torch.tensor(w * (counts > 0).sum() / w.sum(), dtype=torch.float32)
+
+
+def train_vae(x: np.ndarray, cfg: VAEConfig, val_share: float = 0.05, progress: bool = True,
+              labels: np.ndarray | None = None) -> tuple[ConvVAE, dict[str, list[float]]]:
+    """Train on normalised scans x (N, L) in [0, 1] (and their behaviour ids when
+    cfg.label_weight > 0); returns the model (eval mode) and the per-epoch history of
+    train/val total, mse, kl and ce."""
+    if cfg.label_weight > 0:
+        if labels is None or len(labels) != len(x):
+            raise ConfigError("VAEConfig.label_weight > 0 needs one behaviour label per training scan")
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.threads)
     gen = np.random.default_rng(cfg.seed)
     x = np.asarray(x, dtype=np.float32)
+    y = np.zeros(len(x), dtype=np.int64) if labels is None else np.asarray(labels, dtype=np.int64)
     order = gen.permutation(len(x))
     n_val = max(int(len(x) * val_share), 1) if len(x) > 20 else 0
-    val = torch.from_numpy(x[order[:n_val]])
-    train = torch.from_numpy(x[order[n_val:]])
+    val, val_y = torch.from_numpy(x[order[:n_val]]), torch.from_numpy(y[order[:n_val]])
+    train, train_y = torch.from_numpy(x[order[n_val:]]), torch.from_numpy(y[order[n_val:]])
+    guided = labels is not None and cfg.label_weight > 0
+    class_weight = balanced_class_weight(y[order[n_val:]]) if guided else None
     model = ConvVAE(x.shape[1], cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=cfg.epochs)
-    keys = ("total", "mse", "kl")
+    keys = ("total", "mse", "kl", "ce")
     history: dict[str, list[float]] = {f"{s}/{k}": [] for s in ("train", "val") for k in keys}
     batches = max(len(train) // cfg.batch_size, 1)
     bar = tqdm(total=cfg.epochs * batches, desc="train VAE", unit="batch", disable=not progress)
@@ -130,23 +162,24 @@ def train_vae(x: np.ndarray, cfg: VAEConfig, val_share: float = 0.05,
     for _epoch in range(cfg.epochs):
         model.train()
         perm = torch.randperm(len(train))
-        sums = np.zeros(3)
+        sums = np.zeros(len(keys))
         for b in range(batches):
             idx = perm[b * cfg.batch_size:(b + 1) * cfg.batch_size]
             ramp = min(1.0, (step + 1) / warmup_steps) if warmup_steps > 0 else 1.0
-            total, mse, kl = model.loss(train[idx], cfg.beta * ramp)
+            losses = model.loss(train[idx], cfg.beta * ramp, train_y[idx] if guided else None, class_weight)
             step += 1
             opt.zero_grad()
-            total.backward()
+            losses[0].backward()
             opt.step()
-            sums += [total.item(), mse.item(), kl.item()]
+            sums += [v.item() for v in losses]
             bar.update(1)
         sched.step()
         for k, v in zip(keys, sums / batches):
             history[f"train/{k}"].append(float(v))
         model.eval()
         with torch.inference_mode():
-            vals = model.loss(val) if n_val else (torch.tensor(np.nan),) * 3
+            vals = (model.loss(val, None, val_y if guided else None, class_weight) if n_val
+                    else (torch.tensor(np.nan),) * len(keys))
         for k, v in zip(keys, vals):
             history[f"val/{k}"].append(float(v))
         bar.set_postfix(mse=f"{history['train/mse'][-1]:.2e}", val=f"{history['val/mse'][-1]:.2e}")

@@ -4,6 +4,12 @@
   building fields and an open field.
 - `urban`: denser and structurally similar: a 4x3 grid of about 95 m blocks, more buildings.
 - `rural`: irregular: uneven spacing, curved roads, angled bridges, ragged field edges.
+- `varied`: a training town for domain randomisation: each seed draws its own style, with
+  every knob in a range that spans the three named towns (grid size, block size, jitter,
+  road width, curved roads, bridge angle, field edges). A perception model trained on
+  one town style learns its incidental features (suburban's straight 8-10 m roads made
+  rural's curved 7 m roads read as bridge decks); one trained on `varied` seeds has seen
+  the range, without ever driving a named town's world.
 
 The same (town, seed) always gives the same world.
 """
@@ -45,15 +51,30 @@ TOWN_STYLES: dict[str, TownStyle] = {
     "urban": TownStyle(4, 3, (92, 102), 4, (8, 9.5), 1, 2, 5, 0, 0.0, (0, 0), (80, 100), 0.0, (10, 16)),
     "rural": TownStyle(3, 3, (100, 150), 18, (7, 10), 3, 2, 3, 1, 0.5, (8, 18), (60, 80), 3.0, (14, 28)),
 }
-TOWNS = tuple(TOWN_STYLES)
+RANDOMISED_TOWN = "varied"
+TOWNS = (*TOWN_STYLES, RANDOMISED_TOWN)
+
+
+def varied_style(rng: np.random.Generator) -> TownStyle:
+    """A town style drawn from ranges that span suburban, urban and rural."""
+    width = float(rng.uniform(7.0, 8.5))
+    spacing = float(rng.uniform(92, 130))
+    angle = float(rng.uniform(60, 80))
+    margin = float(rng.uniform(10, 14))
+    return TownStyle(cols=int(rng.integers(3, 5)), rows=3, spacing=(spacing, spacing + 20),
+                     jitter=float(rng.uniform(4, 18)), road_width=(width, width + 2.5),
+                     dropped_edges=int(rng.integers(1, 4)), bridges=2, building_fields=int(rng.integers(3, 6)),
+                     open_fields=int(rng.integers(0, 2)), curved_share=float(rng.uniform(0.0, 0.5)),
+                     bulge=(8.0, 18.0), river_angle=(angle, angle + 20), ragged=float(rng.uniform(0.0, 3.0)),
+                     field_margin=(margin, margin + 12))
 
 
 def make_town(name: str, seed: int = 0) -> World:
-    """The town `name` (suburban, urban, rural) generated from `seed`."""
-    if name not in TOWN_STYLES:
+    """The town `name` (suburban, urban, rural, or the randomised `varied`) generated from `seed`."""
+    if name not in TOWNS:
         raise ConfigError(f"unknown town {name!r}; expected one of {', '.join(TOWNS)}")
-    style = TOWN_STYLES[name]
     rng = np.random.default_rng([seed, TOWNS.index(name)])
+    style = varied_style(rng) if name == RANDOMISED_TOWN else TOWN_STYLES[name]
     graph = _grid_graph(style, rng)
     return build_world(graph, name=name, seed=seed, rng=rng)
 
