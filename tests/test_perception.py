@@ -180,6 +180,29 @@ def test_nearest_cluster_is_brute_force():
 
 
 # --- label map -----------------------------------------------------------------------
+def test_label_prior_weights_votes_back_to_natural_frequencies():
+    """Fit points drawn 50/50 from a behaviour that is 90% of driving (road) and one that is
+    10% (exit_bridge): at label_prior 0 a 3:2 exit_bridge cluster stays exit_bridge; at 1
+    each road vote counts 0.9/0.5 and each exit_bridge vote 0.1/0.5, so road wins 2 x 1.8
+    against 3 x 0.2; in between, the weights are the ratio to that power."""
+    from semnav.perception.train import prior_weights
+
+    road, exit_b = BEHAVIOUR_ID["road"], BEHAVIOUR_ID["exit_bridge"]
+    behaviour = np.array([road] * 900 + [exit_b] * 100)
+    idx = np.concatenate([np.arange(50), np.arange(900, 950)])
+    w1 = prior_weights(behaviour, idx, 1.0)
+    assert w1[road] == pytest.approx(1.8) and w1[exit_b] == pytest.approx(0.2)
+    assert prior_weights(behaviour, idx, 0.5)[road] == pytest.approx(1.8 ** 0.5)
+    assert np.all(prior_weights(behaviour, idx, 0.0) == 1.0)
+    cluster = np.zeros(5, dtype=np.int64)
+    members = np.array([exit_b, exit_b, exit_b, road, road])
+    assert LabelMap.propose(cluster, members, 1, prior_weights(behaviour, idx, 0.0)).rows[0].label == "exit_bridge"
+    lm = LabelMap.propose(cluster, members, 1, w1)
+    assert lm.rows[0].label == "road" and lm.rows[0].purity == pytest.approx(3.6 / 4.2, abs=1e-4)
+    with pytest.raises(SemnavError, match="label_prior"):
+        ClusterConfig(label_prior=1.5)
+
+
 def test_label_map_majority_json_and_edits(tmp_path):
     cluster = np.array([0, 0, 0, 1, 1, -1, 2])
     truth = np.array([BEHAVIOUR_ID[b] for b in ["road", "road", "on_bridge", "open_space", "open_space", "road",

@@ -38,6 +38,9 @@ def register(sub) -> None:
     t.add_argument("--min-cluster-size", type=positive_int, default=c.min_cluster_size)
     t.add_argument("--min-samples", type=positive_int, default=c.min_samples)
     t.add_argument("--selection", choices=("eom", "leaf"), default=c.cluster_selection_method)
+    t.add_argument("--label-prior", type=fraction, default=c.label_prior,
+                   help="label map votes: 0 = balanced majority (best macro recall), 1 = at natural "
+                        "behaviour frequencies (best accuracy) (default %(default)s)")
     t.add_argument("--fallback-quantile", type=fraction, default=c.fallback_quantile,
                    help="noise fallback radius: this quantile of fitted core distances (default %(default)s)")
     t.add_argument("--fallback-factor", type=non_negative_float, default=c.fallback_factor,
@@ -95,6 +98,7 @@ def _train(args) -> int:
         VAEConfig(epochs=args.epochs, beta=args.beta, latent_dim=args.latent, label_weight=args.label_weight),
         ClusterConfig(fit_points=args.fit_points, balance=not args.no_balance, min_cluster_size=args.min_cluster_size,
                       min_samples=args.min_samples, cluster_selection_method=args.selection,
+                      label_prior=args.label_prior,
                       fallback_quantile=args.fallback_quantile, fallback_factor=args.fallback_factor))
     clf = train_perception(cfg, args.out, command=_train_command(args), vae_from=args.vae_from,
                            progress=not args.no_progress)
@@ -111,6 +115,7 @@ def _train_command(args) -> str:
              f"--epochs {args.epochs}", f"--beta {args.beta}", f"--label-weight {args.label_weight}", f"--latent {args.latent}",
              f"--fit-points {args.fit_points}", f"--min-cluster-size {args.min_cluster_size}",
              f"--min-samples {args.min_samples}", f"--selection {args.selection}",
+             f"--label-prior {args.label_prior}",
              f"--fallback-quantile {args.fallback_quantile}", f"--fallback-factor {args.fallback_factor}"]
     if args.no_balance:
         parts.append("--no-balance")

@@ -81,6 +81,9 @@ class ClusterConfig:
     min_cluster_size: int = 5  # HDBSCAN min_cluster_size (points)
     min_samples: int = 3  # HDBSCAN min_samples (points); approximate_predict looks at 2x this many
     cluster_selection_method: str = "leaf"  # 'eom' or 'leaf' (leaf gives many small, pure clusters)
+    label_prior: float = 0.5  # how far the proposed label map leans from the majority over the
+    #                          behaviour-balanced fit points (0) to the majority at the behaviours'
+    #                          natural frequencies in driving (1); see the README
     fallback_quantile: float = 1.0  # a noise scan joins its nearest cluster when the distance to it is
     fallback_factor: float = 2.0  # below factor x this quantile of the clustered fit points' core distances
     seed: int = 0  # seed of the subsample
@@ -92,6 +95,8 @@ class ClusterConfig:
         if self.min_cluster_size < 2 or self.min_samples < 1 or self.fit_points < self.min_cluster_size:
             raise ConfigError("ClusterConfig needs min_cluster_size >= 2, min_samples >= 1, "
                               "fit_points >= min_cluster_size")
+        if not 0.0 <= self.label_prior <= 1.0:
+            raise ConfigError(f"ClusterConfig.label_prior must be in [0, 1], got {self.label_prior}")
         if not 0.0 <= self.fallback_quantile <= 1.0:
             raise ConfigError(f"ClusterConfig.fallback_quantile must be in [0, 1], got {self.fallback_quantile}")
         if not self.fallback_factor >= 0.0:
@@ -117,5 +122,7 @@ class PerceptionConfig:
         data = tup(d["data"])
         if "town" in data:  # models written before training towns became a list
             data["towns"] = (data.pop("town"),)
-        vae = {"label_weight": 0.0, **tup(d["vae"])}  # models from before label guidance had none
-        return cls(DataConfig(**data), VAEConfig(**vae), ClusterConfig(**tup(d["cluster"])))
+        # Models from before label guidance and label priors had neither.
+        vae = {"label_weight": 0.0, **tup(d["vae"])}
+        cluster = {"label_prior": 0.0, **tup(d["cluster"])}
+        return cls(DataConfig(**data), VAEConfig(**vae), ClusterConfig(**cluster))

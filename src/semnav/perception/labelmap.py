@@ -52,19 +52,24 @@ class LabelMap:
                               dtype=np.int64)
 
     @classmethod
-    def propose(cls, cluster: np.ndarray, behaviour: np.ndarray, n_clusters: int) -> "LabelMap":
-        """Majority ground-truth behaviour of each cluster's members (cluster -1 ignored)."""
+    def propose(cls, cluster: np.ndarray, behaviour: np.ndarray, n_clusters: int,
+                weights: np.ndarray | None = None) -> "LabelMap":
+        """Majority ground-truth behaviour of each cluster's members (cluster -1 ignored),
+        each member of behaviour b counting weights[b] (default 1); purity is the winner's
+        weighted share."""
         cluster = np.asarray(cluster, dtype=np.int64)
         behaviour = np.asarray(behaviour, dtype=np.int64)
+        w = np.ones(N_BEHAVIOURS) if weights is None else np.asarray(weights, dtype=float)
         keep = cluster >= 0
         counts = np.zeros((n_clusters, N_BEHAVIOURS), dtype=np.int64)
         np.add.at(counts, (cluster[keep], behaviour[keep]), 1)
+        weighted = counts * w
         rows = []
         for c in range(n_clusters):
             total = int(counts[c].sum())
-            best = int(np.argmax(counts[c]))
+            best = int(np.argmax(weighted[c]))
             rows.append(ClusterLabel(c, BEHAVIOURS[best] if total else UNKNOWN, total,
-                                     round(float(counts[c, best] / total), 4) if total else 0.0))
+                                     round(float(weighted[c, best] / weighted[c].sum()), 4) if total else 0.0))
         return cls(rows, n_clusters, "proposed label map")
 
     def __call__(self, cluster: np.ndarray) -> np.ndarray:

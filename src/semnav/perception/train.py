@@ -38,6 +38,18 @@ def fit_subsample(behaviour: np.ndarray, n: int, balance: bool, seed: int) -> np
     return np.sort(np.concatenate([picked, extra]))
 
 
+def prior_weights(behaviour: np.ndarray, idx: np.ndarray, label_prior: float) -> np.ndarray:
+    """Per-behaviour vote weights for the label map: (natural share / share among the fit
+    points) ** label_prior. The fit points are behaviour-balanced, so at 0 a cluster goes to
+    the behaviour most of its fit points have, whatever its rarity (the best macro
+    recall); at 1 the votes are re-weighted to how often each behaviour occurs in driving
+    (the best accuracy: road, half of all driving, wins its boundary clusters back)."""
+    natural = np.bincount(behaviour, minlength=N_BEHAVIOURS) / max(len(behaviour), 1)
+    fitted = np.bincount(behaviour[idx], minlength=N_BEHAVIOURS) / max(len(idx), 1)
+    ratio = np.where(fitted > 0, natural / np.maximum(fitted, 1e-12), 1.0)
+    return ratio ** label_prior
+
+
 def fit_clusters(z: np.ndarray, behaviour: np.ndarray, cfg: ClusterConfig) -> tuple[ClusterModel, LabelMap, dict]:
     """HDBSCAN on a subsample of float32-exact embeddings (duplicates removed: repeated
     identical scans, e.g. empty open ground, would give zero core distances), and the
@@ -47,7 +59,8 @@ def fit_clusters(z: np.ndarray, behaviour: np.ndarray, cfg: ClusterConfig) -> tu
     idx = idx[np.sort(first)]
     t0 = time.perf_counter()
     model, _ = ClusterModel.fit(z[idx], cfg)
-    label_map = LabelMap.propose(model.labels, behaviour[idx], model.n_clusters)
+    label_map = LabelMap.propose(model.labels, behaviour[idx], model.n_clusters,
+                                 prior_weights(behaviour, idx, cfg.label_prior))
     labels_used = sorted({r.label for r in label_map.rows})
     stats = {"fit_points": int(len(idx)), "fit_seconds": round(time.perf_counter() - t0, 2),
              "n_clusters": model.n_clusters, "noise_share": float(np.mean(model.labels < 0)),
