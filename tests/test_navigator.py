@@ -42,7 +42,8 @@ CROSS = Plan([PlanStep("approach_bridge", "on_bridge", 0.1), PlanStep("on_bridge
               PlanStep("exit_bridge", "road", 0.3)])
 
 
-def navigator(labels, cfg=NavigatorConfig(smoothing_window=1, confirm_steps=2, settle_time=0.0, settle_time_open=0.0)):
+def navigator(labels, cfg=NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, settle_time=0.0,
+                                          settle_time_open=0.0)):
     policies = {"bridge": RecordingPolicy(), "building": RecordingPolicy(), "intersection": RecordingPolicy()}
     nav = SemanticNavigator(ScriptedClassifier(labels), policies, cfg)
     nav.reset(None, CROSS, 0.0)
@@ -69,6 +70,16 @@ def test_cursor_advances_after_confirmation_and_uses_the_pair():
     assert [s.subgoal for s in run(nav, 4)] == [0, 0, 0, 0]
 
 
+def test_no_advance_sooner_than_min_dwell_after_the_last():
+    """on_bridge is confirmed at step 3 (t = 0.2 s); exit_bridge, read from step 4, may be
+    confirmed only once 1 s has passed since then (t >= 1.2 s, step 13), however long it held."""
+    cfg = NavigatorConfig(min_dwell=1.0, smoothing_window=1, confirm_steps=2, settle_time=0.0, settle_time_open=0.0)
+    nav, _ = navigator(["approach_bridge", "on_bridge", "on_bridge"] + ["exit_bridge"] * 20, cfg)
+    subgoals = [s.subgoal for s in run(nav, 20)]
+    assert subgoals[:3] == [0, 0, 1]
+    assert subgoals.index(2) == 12
+
+
 def test_final_behaviour_brakes_to_done():
     labels = ["approach_bridge"] + ["on_bridge"] * 2 + ["exit_bridge"] * 2 + ["road"] * 10
     nav, _ = navigator(labels)
@@ -87,11 +98,11 @@ def test_unknown_labels_keep_the_last_known_behaviour():
 
 
 def test_lost_and_stuck_are_failures():
-    cfg = NavigatorConfig(smoothing_window=1, lost_time=1.0, settle_time=0.0, settle_time_open=0.0)
+    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, lost_time=1.0, settle_time=0.0, settle_time_open=0.0)
     nav, _ = navigator(["along_building"] * 30, cfg)
     states = run(nav, 15)
     assert states[-1].status is Status.FAILED and "lost" in states[-1].reason
-    cfg = NavigatorConfig(smoothing_window=1, stuck_time=1.0, settle_time=0.0, settle_time_open=0.0)
+    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, stuck_time=1.0, settle_time=0.0, settle_time_open=0.0)
     nav, _ = navigator(["approach_bridge"] * 30, cfg)
     states = run(nav, 15, velocity=(0.0, 0.0))
     assert states[-1].status is Status.FAILED and "stuck" in states[-1].reason
@@ -130,7 +141,7 @@ class LinearPolicy:
 def test_act_batch_equals_act_one_by_one():
     rng = np.random.default_rng(0)
     policies = {"bridge": LinearPolicy(), "building": LinearPolicy(), "intersection": LinearPolicy()}
-    cfg = NavigatorConfig(smoothing_window=2, confirm_steps=1, settle_time=0.5)
+    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=2, confirm_steps=1, settle_time=0.5)
     batch = [SemanticNavigator(BatchClassifier(), policies, cfg) for _ in range(5)]
     single = [SemanticNavigator(BatchClassifier(), policies, cfg) for _ in range(5)]
     for nav in batch + single:
@@ -145,7 +156,7 @@ def test_act_batch_equals_act_one_by_one():
 
 
 def test_final_behaviour_settles_before_braking():
-    cfg = NavigatorConfig(smoothing_window=1, confirm_steps=1, settle_time=9.0, settle_time_open=0.5)
+    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time=9.0, settle_time_open=0.5)
     nav, policies = navigator(["approach_bridge", "on_bridge", "exit_bridge"] + ["road"] * 20, cfg)
     run(nav, 4)  # the fourth step confirms road
     before = len(policies["bridge"].calls)
@@ -158,24 +169,27 @@ def test_final_behaviour_settles_before_braking():
 def test_a_missed_short_region_is_skipped_but_not_a_repeated_start():
     nav, _ = navigator(["approach_bridge"] * 2 + ["exit_bridge"] * 3)  # on_bridge is not skippable
     assert [st.subgoal for st in run(nav, 5)][-1] == 0
-    skip = NavigatorConfig(smoothing_window=1, confirm_steps=2, settle_time=0.0, settle_time_open=0.0,
+    skip = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, settle_time=0.0, settle_time_open=0.0,
                            skippable=("on_bridge",))
     nav, _ = navigator(["approach_bridge"] * 2 + ["exit_bridge"] * 3, skip)
     assert [st.subgoal for st in run(nav, 5)][-1] == 2
     plan = Plan([PlanStep("past_building", "along_building", 0.0), PlanStep("along_building", "around_building", 0.0),
                  PlanStep("around_building", "along_building", 0.0)])
     nav = SemanticNavigator(ScriptedClassifier(["past_building"] + ["along_building"] * 8), {"building": RecordingPolicy()},
-                            NavigatorConfig(smoothing_window=1, confirm_steps=2, settle_time=0.0))
+                            NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, settle_time=0.0))
     nav.reset(None, plan, 0.0)
     assert [st.subgoal for st in run(nav, 9)][-1] == 1  # along is step 1's start: no jump to step 3
 
 
-def test_settling_stops_when_the_final_behaviour_is_left():
-    cfg = NavigatorConfig(smoothing_window=1, confirm_steps=1, settle_time_open=5.0)  # one step confirms
+def test_settling_stops_when_the_next_landmark_is_seen():
+    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time_open=5.0)  # one step confirms
     nav, policies = navigator(["approach_bridge", "on_bridge", "exit_bridge", "road", "exit_bridge", "road",
-                               "approach_bridge", "road", "road"], cfg)
-    run(nav, 6)  # a flicker back to exit_bridge does not end settling ...
+                               "approach_bridge", "exit_intersection", "road", "enter_intersection", "road",
+                               "road"], cfg)
+    # A flicker back to exit_bridge, the bridge's own approach (its exit road read the other
+    # way) and an exit_intersection (which cannot follow road) do not end settling ...
+    run(nav, 9)
     calls = len(policies["bridge"].calls)
-    assert calls == 6
-    run(nav, 3)  # ... approach_bridge (the next landmark) does, for good
+    assert calls == 9
+    run(nav, 3)  # ... the next landmark's entry does, for good
     assert len(policies["bridge"].calls) == calls

@@ -7,7 +7,8 @@ acceleration and its state:
 1. the live classifier names the scan's behaviour; a temporal smoother steadies it;
 2. the plan cursor advances from subgoal (C_s, C_g) to the next when the smoothed
    behaviour has been C_g for `confirm_steps` steps (or the goal of one of the next
-   `skip_ahead` steps, when the classifier missed a short region in between);
+   `skip_ahead` steps, when the classifier missed a short region in between), and not
+   sooner than `min_dwell` after the previous advance;
 3. the policy of the active pair's landmark (the goal's, else the start's) is asked for an
    acceleration from (scan, velocity, yaw, C_t, C_s, C_g, bearing);
 4. once the plan's final behaviour is confirmed, it drives on for up to `settle_time`
@@ -31,7 +32,7 @@ from semnav.maps.overhead import OverheadMap
 from semnav.maps.plan import Plan
 from semnav.nav.method import Observation, Status
 from semnav.policy.tasks import CONNECTOR_POLICY, LANDMARKS
-from semnav.vocabulary import BEHAVIOUR_ID, LANDMARK_OF, are_adjacent
+from semnav.vocabulary import BEHAVIOUR_ID, LANDMARK_OF, TRANSITIONS, are_adjacent
 
 UNKNOWN = "unknown"
 
@@ -43,10 +44,12 @@ class NavigatorConfig:
     smoothing: str = "mode"  # temporal smoothing of labels: "mode" or "hysteresis"
     smoothing_window: int = 5  # steps (0.5 s at 10 Hz)
     confirm_steps: int = 3  # smoothed steps in C_g before the subgoal counts as reached
+    min_dwell: float = 1.5  # s after a subgoal is confirmed before the next can be: every region
+    #                        is metres across, so faster sequences are flicker at a border
     skip_ahead: int = 2  # later plan steps whose goal also counts (a missed short region) ...
     skippable: tuple[str, ...] = ("in_intersection", "road")  # ... when the regions skipped are these
     settle_time: float = 1.0  # s the last policy keeps driving after the final behaviour is confirmed ...
-    settle_time_open: float = 3.0  # s ... when that behaviour is road or open space (large, fuzzy edges)
+    settle_time_open: float = 5.0  # s ... when that behaviour is road or open space (large, fuzzy edges)
     stop_gain: float = 2.0  # 1/s, braking a = -stop_gain * v once settled in the final behaviour
     done_speed: float = 0.05  # m/s below which a braking robot has stopped
     stuck_speed: float = 0.15  # m/s; slower than this for stuck_time is no progress
@@ -200,7 +203,8 @@ class SemanticNavigator:
                 self._c.in_goal += 1
             else:
                 self._c.reaching, self._c.in_goal = reached, int(reached is not None)
-            if reached is not None and self._c.in_goal >= cfg.confirm_steps:
+            dwelt = self._t - self._c.final_at >= cfg.min_dwell or self._subgoal == 0
+            if reached is not None and self._c.in_goal >= cfg.confirm_steps and dwelt:
                 self._subgoal = reached + 1
                 self._c.final_at = self._t
                 self._c.reaching, self._c.in_goal = None, 0
@@ -210,12 +214,15 @@ class SemanticNavigator:
         active = steps[step_index]
         speed = float(np.linalg.norm(velocity))
         request, policy_name = None, ""
-        # Settling ends early once the classifier sees a behaviour beyond the final one (the
-        # next landmark) for confirm_steps; a flicker, or one back to the previous
-        # behaviour, does not end it.
+        # Settling ends early once the classifier sees a behaviour that can follow the final
+        # one (the next landmark's entry) for confirm_steps; a flicker, one back to the
+        # previous behaviour or its landmark (an approach_bridge read in a bridge's exit
+        # road), or one that cannot follow it (an exit_intersection read there) does not.
         final = steps[-1]
         settle_time = cfg.settle_time_open if final.goal in ("road", "open_space") else cfg.settle_time
-        self._c.beyond = 0 if current in (final.goal, final.start) else self._c.beyond + 1
+        follows = ((final.goal, current) in TRANSITIONS and current != final.start
+                   and LANDMARK_OF[current] != LANDMARK_OF[final.start])
+        self._c.beyond = self._c.beyond + 1 if follows else 0
         settling = (self._subgoal >= len(steps) and self._t - self._c.final_at < settle_time
                     and self._c.beyond < cfg.confirm_steps and not self._c.settled)
         self._c.settled |= self._subgoal >= len(steps) and not settling

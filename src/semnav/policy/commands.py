@@ -28,6 +28,9 @@ def register(sub) -> None:
     t.add_argument("--threads", type=positive_int, default=1, help="CPU threads")
     t.add_argument("--label-noise", type=float, default=0.0, help="probability of a random observed label per step")
     t.add_argument("--bearing-noise", type=float, default=45.0, help="deg, max bearing error during training")
+    t.add_argument("--observed-labels", choices=("truth", "learned"), default="truth",
+                   help="C_t the policy observes: the labeller's, or the shipped perception model's "
+                        "(as at deployment); rewards always use the truth")
     t.add_argument("--export", default=None, help="after training, export the policy into this folder")
     t.set_defaults(func=_train)
 
@@ -41,6 +44,8 @@ def register(sub) -> None:
                    help="only these transitions (e.g. road:open_space; connector pairs allowed)")
     e.add_argument("--scenario", default=None, choices=("bridge", "building", "intersection"),
                    help="scenario worlds to pose them in (default: the landmark's)")
+    e.add_argument("--observed-labels", choices=("truth", "learned"), default="truth",
+                   help="C_t the policy observes (success is always judged on the truth)")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_eval)
 
@@ -75,7 +80,7 @@ def _train(args: argparse.Namespace) -> int:
     cfg = DGPPOConfig(iterations=args.iterations, n_envs=args.envs, n_steps=args.steps, seed=args.seed,
                       minutes=args.minutes, torch_threads=args.threads,
                       env=EnvConfig(landmark=args.landmark, label_noise=args.label_noise,
-                                    bearing_noise_deg=args.bearing_noise))
+                                    bearing_noise_deg=args.bearing_noise, observed_labels=args.observed_labels))
     command = "semnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     Path(args.out).mkdir(parents=True, exist_ok=True)
     with (Path(args.out) / "command.txt").open("a") as f:  # the first line trained it; later ones resumed it
@@ -96,13 +101,13 @@ def _eval(args: argparse.Namespace) -> int:
     from semnav.vocabulary import behaviour_id
 
     policy = TransitionPolicy.load_any(args.policy) if args.policy else TransitionPolicy.load_default(args.landmark)
-    overrides = None
+    overrides = {"observed_labels": args.observed_labels}
     if args.transitions:
         try:
             pairs = tuple((behaviour_id(a), behaviour_id(b)) for a, b in (t.split(":") for t in args.transitions))
         except ValueError as err:
             raise ConfigError(f"--transitions takes FROM:TO behaviour names: {err}") from None
-        overrides = {"transitions": pairs}
+        overrides["transitions"] = pairs
     result = evaluate(policy, args.scenario or args.landmark, episodes=args.episodes,
                       bearing_error_deg=args.bearing_error, seed=args.seed, progress=not args.json,
                       env_overrides=overrides)

@@ -56,6 +56,8 @@ class EnvConfig:
     clutter: int = 8  # static clutter boxes per world
     bearing_noise_deg: float = 45.0  # deg, the observed bearing is off by U(-x, x) per episode
     label_noise: float = 0.0  # probability per step that the observed C_t is a random behaviour
+    observed_labels: str = "truth"  # C_t from "truth" (the labeller) or "learned" (the shipped
+    #                                 perception model, as the navigator sees it); rewards use truth
     spawn_speed_max: float = 1.0  # m/s, initial speed along the heading drawn from U(0, x)
     spawn_yaw_noise_deg: float = 20.0  # deg, initial heading = bearing + U(-x, x)
     w_theta: float = 0.05  # R_theta weight per step (kept below (1-gamma) * b_goal so the goal pays)
@@ -72,6 +74,8 @@ class EnvConfig:
     def __post_init__(self) -> None:
         if not 0.0 <= self.label_noise <= 1.0:
             raise ConfigError(f"label_noise must be a probability in [0, 1], got {self.label_noise}")
+        if self.observed_labels not in ("truth", "learned"):
+            raise ConfigError(f"observed_labels must be 'truth' or 'learned', got {self.observed_labels!r}")
         if self.max_steps < 1 or self.hold_steps < 1:
             raise ConfigError("max_steps and hold_steps must be positive numbers of steps")
 
@@ -123,6 +127,14 @@ class StepResult:
     final_h: np.ndarray  # (N,) its cost
 
 
+def learned_labels() -> Classifier:
+    """The shipped perception model as a label hook (unknown scans give -1)."""
+    from semnav.perception.classifier import default_classifier
+
+    clf = default_classifier()
+    return lambda scan, yaw: np.asarray(clf.predict(scan).behaviour, dtype=np.int64)
+
+
 class TransitionVecEnv:
     """N robots over some worlds of a pool; robot i stays in world `world_of[i]` and draws a
     new transition there at every reset. All randomness comes from `rng`."""
@@ -132,7 +144,10 @@ class TransitionVecEnv:
                  episode_specs: list[tuple[tuple[int, int], float]] | None = None,
                  world_of: np.ndarray | None = None) -> None:
         self.cfg, self.posed, self.n, self.rng = cfg, posed, n_envs, rng
+        if classifier is None and cfg.observed_labels == "learned":
+            classifier = learned_labels()
         self.classifier, self.auto_reset = classifier, auto_reset
+        self._last_labels = np.full(n_envs, -1, dtype=np.int64)
         # For evaluation: a fixed (transition, bearing error rad) per robot, one episode each.
         self.episode_specs = episode_specs
         self.world_of = np.arange(n_envs) % len(posed) if world_of is None else np.asarray(world_of, np.int64)
@@ -181,11 +196,16 @@ class TransitionVecEnv:
         self.reached[idx] = False
         self.hold[idx] = 0
         self.steps[idx] = 0
+        self._last_labels[idx] = -1
 
     # -- sensing ------------------------------------------------------------------------
     def _labels(self, step) -> np.ndarray:
         if self.classifier is not None:
             labels = np.asarray(self.classifier(step.scan, self.sim.yaw), dtype=np.int64)
+            # An `unknown` scan keeps the last label, as the navigator does (truth at a reset).
+            last = np.where(self._last_labels >= 0, self._last_labels, step.behaviour)
+            labels = np.where(labels >= 0, labels, last)
+            self._last_labels = labels.copy()
         else:
             labels = step.behaviour.copy()
         if self.cfg.label_noise > 0:
