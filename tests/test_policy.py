@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from semnav.errors import ConfigError
 from semnav.policy.dgppo import DGPPOConfig, Trainer, constrained_advantage
 from semnav.policy.env import EnvConfig, TransitionVecEnv, make_pool
 from semnav.policy.inference import TransitionPolicy, export_policy
@@ -266,3 +267,28 @@ def test_cli_rejects_bad_transition_names(capsys):
     assert main(["policy", "eval", "--landmark", "bridge", "--transitions", "road-open_space"]) == 2
     assert main(["policy", "eval", "--landmark", "bridge", "--transitions", "road:moon"]) == 2
     assert "FROM:TO" in capsys.readouterr().err
+
+
+def test_observed_labels_come_from_the_hook_and_unknown_keeps_the_last():
+    """A classifier hook replaces the observed C_t (rewards keep the truth); a scan it calls
+    unknown (-1) shows the previous observed label, or the truth right after a reset."""
+    with pytest.raises(ConfigError, match="observed_labels"):
+        EnvConfig(observed_labels="oracle")
+    cfg = EnvConfig(landmark="bridge", clutter=2)
+    pool = make_pool(cfg, [1, 2])
+    replies = iter([np.full(4, B["road"]), np.full(4, -1), np.array([-1, 3, -1, 3])])
+    env = TransitionVecEnv(cfg, pool, 4, np.random.default_rng(0), classifier=lambda scan, yaw: next(replies))
+    seen = []
+    real = env._labels
+
+    def spy(step):
+        seen.append(real(step))
+        return seen[-1]
+
+    env._labels = spy
+    env.reset()
+    env.step(np.zeros((4, 2)))
+    env.step(np.zeros((4, 2)))
+    road = B["road"]
+    assert np.all(seen[0] == road) and np.all(seen[1] == road)
+    assert list(seen[2]) == [road, 3, road, 3]
