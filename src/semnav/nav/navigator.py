@@ -47,7 +47,7 @@ class NavigatorConfig:
     min_dwell: float = 1.5  # s after a subgoal is confirmed before the next can be: every region
     #                        is metres across, so faster sequences are flicker at a border
     skip_ahead: int = 2  # later plan steps whose goal also counts (a missed short region) ...
-    skippable: tuple[str, ...] = ("in_intersection", "road")  # ... when the regions skipped are these
+    skippable: tuple[str, ...] = ("road",)  # ... when the regions skipped are these
     settle_time: float = 1.0  # s the last policy keeps driving after the final behaviour is confirmed ...
     settle_time_open: float = 5.0  # s ... when that behaviour is road or open space (large, fuzzy edges)
     stop_gain: float = 2.0  # 1/s, braking a = -stop_gain * v once settled in the final behaviour
