@@ -292,3 +292,19 @@ def test_observed_labels_come_from_the_hook_and_unknown_keeps_the_last():
     road = B["road"]
     assert np.all(seen[0] == road) and np.all(seen[1] == road)
     assert list(seen[2]) == [road, 3, road, 3]
+
+
+def test_moving_agents_walk_the_training_worlds_and_the_lidar_sees_them():
+    cfg = EnvConfig(landmark="bridge", clutter=0, moving_agents=3)
+    pool = make_pool(cfg, [1])
+    assert pool[0].dynamic is not None and len(pool[0].dynamic.paths) == 3
+    assert make_pool(EnvConfig(landmark="bridge", clutter=0), [1])[0].dynamic is None
+    env = TransitionVecEnv(cfg, pool, 1, np.random.default_rng(0))
+    env.reset()
+    agent = pool[0].dynamic.disks(env.sim.t)[0]
+    # A robot 1.5 m east of the first agent, facing it: beam 0 ends on the agent's disk.
+    env.sim.reset_robots(np.array([0]), agent[None, :2] + [[1.5, 0.0]], np.array([np.pi]))
+    scan = env.sim.sense().scan[0]
+    assert scan[0] == pytest.approx(1.5 - agent[2], abs=0.05)
+    with pytest.raises(ConfigError, match="moving_agents"):
+        EnvConfig(moving_agents=-1)

@@ -8,7 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from semnav.cliutil import positive_int
+from semnav.cliutil import non_negative_int, positive_int
 from semnav.errors import ConfigError
 
 
@@ -31,6 +31,7 @@ def register(sub) -> None:
     t.add_argument("--observed-labels", choices=("truth", "learned"), default="truth",
                    help="C_t the policy observes: the labeller's, or the shipped perception model's "
                         "(as at deployment); rewards always use the truth")
+    t.add_argument("--moving-agents", type=non_negative_int, default=0, help="pedestrians walking each training world's roads")
     t.add_argument("--export", default=None, help="after training, export the policy into this folder")
     t.set_defaults(func=_train)
 
@@ -46,6 +47,8 @@ def register(sub) -> None:
                    help="scenario worlds to pose them in (default: the landmark's)")
     e.add_argument("--observed-labels", choices=("truth", "learned"), default="truth",
                    help="C_t the policy observes (success is always judged on the truth)")
+    e.add_argument("--moving-agents", type=non_negative_int, default=0,
+                   help="pedestrians walking each evaluation world's roads")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_eval)
 
@@ -80,7 +83,8 @@ def _train(args: argparse.Namespace) -> int:
     cfg = DGPPOConfig(iterations=args.iterations, n_envs=args.envs, n_steps=args.steps, seed=args.seed,
                       minutes=args.minutes, torch_threads=args.threads,
                       env=EnvConfig(landmark=args.landmark, label_noise=args.label_noise,
-                                    bearing_noise_deg=args.bearing_noise, observed_labels=args.observed_labels))
+                                    bearing_noise_deg=args.bearing_noise, observed_labels=args.observed_labels,
+                                    moving_agents=args.moving_agents))
     command = "semnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     Path(args.out).mkdir(parents=True, exist_ok=True)
     with (Path(args.out) / "command.txt").open("a") as f:  # the first line trained it; later ones resumed it
@@ -101,7 +105,7 @@ def _eval(args: argparse.Namespace) -> int:
     from semnav.vocabulary import behaviour_id
 
     policy = TransitionPolicy.load_any(args.policy) if args.policy else TransitionPolicy.load_default(args.landmark)
-    overrides = {"observed_labels": args.observed_labels}
+    overrides = {"observed_labels": args.observed_labels, "moving_agents": args.moving_agents}
     if args.transitions:
         try:
             pairs = tuple((behaviour_id(a), behaviour_id(b)) for a, b in (t.split(":") for t in args.transitions))

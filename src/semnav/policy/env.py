@@ -37,7 +37,7 @@ from semnav.sensors.scan import ScanSpec
 from semnav.sim.batch import BatchSim
 from semnav.sim.dynamics import RobotConfig
 from semnav.vocabulary import N_BEHAVIOURS
-from semnav.world.clutter import with_static_clutter
+from semnav.world.clutter import DynamicAgents, make_dynamic_agents, with_static_clutter
 from semnav.world.model import World
 from semnav.world.scenarios import make_scenario
 
@@ -54,6 +54,7 @@ class EnvConfig:
     max_steps: int = 250  # steps (x dt = 0.1 s) before truncation
     hold_steps: int = 3  # steps C_g must hold for success
     clutter: int = 8  # static clutter boxes per world
+    moving_agents: int = 0  # pedestrians walking the world's roads (semnav.world.clutter)
     bearing_noise_deg: float = 45.0  # deg, the observed bearing is off by U(-x, x) per episode
     label_noise: float = 0.0  # probability per step that the observed C_t is a random behaviour
     observed_labels: str = "truth"  # C_t from "truth" (the labeller) or "learned" (the shipped
@@ -76,6 +77,8 @@ class EnvConfig:
             raise ConfigError(f"label_noise must be a probability in [0, 1], got {self.label_noise}")
         if self.observed_labels not in ("truth", "learned"):
             raise ConfigError(f"observed_labels must be 'truth' or 'learned', got {self.observed_labels!r}")
+        if self.moving_agents < 0 or self.clutter < 0:
+            raise ConfigError("clutter and moving_agents must be >= 0")
         if self.max_steps < 1 or self.hold_steps < 1:
             raise ConfigError("max_steps and hold_steps must be positive numbers of steps")
 
@@ -89,6 +92,7 @@ class PosedWorld:
 
     world: World
     tasks: dict[tuple[int, int], list[Task]]
+    dynamic: DynamicAgents | None = None  # moving agents, when the config asks for them
 
 
 def make_pool(cfg: EnvConfig, seeds: list[int] | np.ndarray, progress: bool = False) -> list[PosedWorld]:
@@ -108,7 +112,9 @@ def make_pool(cfg: EnvConfig, seeds: list[int] | np.ndarray, progress: bool = Fa
             if (task.start, task.goal) in wanted:
                 by_pair.setdefault((task.start, task.goal), []).append(task)
         if by_pair:
-            pool.append(PosedWorld(world, by_pair))
+            dynamic = (make_dynamic_agents(world, cfg.moving_agents, int(seed) + 2)
+                       if cfg.moving_agents and world.routes else None)
+            pool.append(PosedWorld(world, by_pair, dynamic))
     if not pool:
         raise ConfigError(f"no {cfg.landmark} world poses the transitions {sorted(wanted)}")
     return pool
@@ -151,7 +157,8 @@ class TransitionVecEnv:
         # For evaluation: a fixed (transition, bearing error rad) per robot, one episode each.
         self.episode_specs = episode_specs
         self.world_of = np.arange(n_envs) % len(posed) if world_of is None else np.asarray(world_of, np.int64)
-        self.sim = BatchSim([p.world for p in posed], self.world_of, cfg.robot, cfg.spec)
+        self.sim = BatchSim([p.world for p in posed], self.world_of, cfg.robot, cfg.spec,
+                            dynamic=[p.dynamic for p in posed])
         self.obs_dim = obs_dim(cfg.spec)
         n = n_envs
         self.start = np.zeros(n, np.int64)

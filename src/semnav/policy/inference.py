@@ -134,7 +134,8 @@ def evaluate(policy: TransitionPolicy, landmark: str | None = None, episodes: in
     landmark = landmark or policy.landmark
     cfg = policy.env_cfg
     cfg = EnvConfig(**{**{f: getattr(cfg, f) for f in cfg.__dataclass_fields__}, "landmark": landmark,
-                       "label_noise": 0.0, "observed_labels": "truth", **(env_overrides or {})})
+                       "label_noise": 0.0, "observed_labels": "truth", "moving_agents": 0,
+                       **(env_overrides or {})})
     rng = np.random.default_rng([EVAL_SEED_BASE, seed])
     pool = make_pool(cfg, EVAL_SEED_BASE + seed * 1000 + np.arange(n_worlds))
     # Transitions in turn (every one the pool poses, equally often), each in the next world
