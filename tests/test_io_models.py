@@ -214,3 +214,25 @@ def test_replay_refuses_scans_of_another_scanspec(tiny_model, tmp_path, capsys):
     assert main(["replay", str(rec), "--model", str(folder), "--out", str(tmp_path / "far.png")]) == 2
     assert "'range_max': 30.0" in capsys.readouterr().err
     assert not (tmp_path / "far.png").exists()
+
+
+def test_staged_folder_gives_artifacts_the_usual_modes(tmp_path):
+    """mkdtemp folders are 0700 and safetensors files 0600; a finished artifact (package
+    data, read by other users) must have the modes the umask gives any other file."""
+    import os
+
+    from safetensors.numpy import save_file
+
+    from semnav.io.artifacts import staged_folder
+
+    umask = os.umask(0)
+    os.umask(umask)
+    with staged_folder(tmp_path / "model") as tmp:
+        save_file({"w": np.zeros(3, dtype=np.float32)}, str(tmp / "w.safetensors"))
+        (tmp / "sub").mkdir(mode=0o700)
+        (tmp / "sub" / "notes.txt").write_text("x")
+    out = tmp_path / "model"
+    assert (out.stat().st_mode & 0o777) == 0o777 & ~umask
+    assert ((out / "sub").stat().st_mode & 0o777) == 0o777 & ~umask
+    for f in (out / "w.safetensors", out / "sub" / "notes.txt"):
+        assert (f.stat().st_mode & 0o777) == 0o666 & ~umask

@@ -101,9 +101,14 @@ class staged_folder:
         if exc_type is not None:
             shutil.rmtree(self.tmp, ignore_errors=True)
             return
+        # mkdtemp makes the folder 0700 and safetensors writes 0600 files; an artifact (often
+        # shipped package data) gets the modes any other folder and file would have.
         umask = os.umask(0)
         os.umask(umask)
-        os.chmod(self.tmp, 0o777 & ~umask)  # mkdtemp makes 0700 folders; give the usual mode
+        for folder, _, files in os.walk(self.tmp):
+            os.chmod(folder, 0o777 & ~umask)
+            for name in files:
+                os.chmod(os.path.join(folder, name), 0o666 & ~umask)
         if self.target.exists():
             old = self.target.with_name(f".{self.target.name}.old")
             shutil.rmtree(old, ignore_errors=True)

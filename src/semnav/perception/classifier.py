@@ -121,11 +121,6 @@ class BehaviorClassifier:
         for k in ("kind", "format_version", "libraries"):
             fields.pop(k, None)
         self.manifest = write_manifest(folder, KIND, FORMAT_VERSION, **fields)
-        # Temporary folders and safetensors files are created private (0700/0600); a model
-        # folder is meant to be read by anyone (it ships as package data).
-        folder.chmod(0o755)
-        for name in FILES:
-            (folder / name).chmod(0o644)
         return self.manifest
 
     @classmethod

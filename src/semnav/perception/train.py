@@ -115,8 +115,6 @@ def train_perception(cfg: PerceptionConfig, out: str | Path, spec: ScanSpec = Sc
         if history:
             plots.loss_curve(history, tmp / "loss_curve.png", f"{cfg.vae.kind}, beta = {cfg.vae.beta}")
         _reconstruction_figure(weights, cfg, spec, data["scans"], y, tmp / "reconstructions.png")
-        for png in tmp.glob("*.png"):
-            png.chmod(0o644)
     return BehaviorClassifier.load(out)
 
 

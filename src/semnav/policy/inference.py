@@ -114,10 +114,6 @@ def export_policy(run: str | Path, out: str | Path, command: str | None = None,
                        config=policy.manifest["config"], iteration=policy.manifest["iteration"],
                        env_steps=policy.manifest["env_steps"], train_wall_s=policy.manifest["wall_s"],
                        command=command, metrics=metrics or {})
-        # mkdtemp makes the folder private; shipped package data must be readable by all.
-        tmp.chmod(0o755)
-        for f in tmp.iterdir():
-            f.chmod(0o644)
     return Path(out)
 
 
