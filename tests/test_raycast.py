@@ -100,9 +100,9 @@ def test_scanspec_sanitize_rep117():
 
 
 def test_serial_and_parallel_builds_have_their_own_cache_entries_and_keep_torch_threads():
-    """numba caches by function name, not by `parallel`: shared names made the serial build
-    load the parallel code, whose OpenMP start-up reset torch to all cores (a 40x slower
-    navigator step). Small batches must run serial code and leave torch's threads alone."""
+    """numba keys its disk cache by function name, not by `parallel`: the two builds need
+    their own names, or one can load the other's code (seen: torch reset to 2 threads in
+    every navigator step). Small batches must leave torch's thread count alone."""
     import torch
 
     from semnav.sensors import raycast

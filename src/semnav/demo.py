@@ -26,16 +26,15 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from semnav.experiments.figures import run_methods
     from semnav.maps.distortions import parse_distortions
     from semnav.maps.missions import sample_missions
     from semnav.maps.overhead import OverheadMap
     from semnav.nav.figure import save_mission_figure
-    from semnav.nav.method import method_factory
-    from semnav.nav.mission import run_missions
     from semnav.world.towns import make_town
 
     t0 = time.perf_counter()
-    distortions = parse_distortions(args.distortion)
+    parse_distortions(args.distortion)  # a bad --distortion fails before any work
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     world = make_town("suburban", DEMO_SEED)
@@ -43,13 +42,10 @@ def run(args) -> int:
     mission = sample_missions(world, "short", 1, DEMO_SEED, omap=omap, task="bridge")[0]
     print(f"mission: cross the bridge in suburban, plan {' -> '.join(mission.plan.behaviours)}")
     print(f"overhead map distorted by {args.distortion} around the bridge")
-    results = []
-    for name in ("semantic", "baseline"):
-        (r,) = run_missions(world, [mission], method_factory(name), distortions, seed=DEMO_SEED, omap=omap,
-                            progress=False, keep_maps=True, mission_keys=[0])
-        results.append(r)
+    results = run_methods(world, omap, mission, args.distortion, seed=DEMO_SEED)
+    for r in results:
         outcome = "SUCCESS" if r.success else f"FAILED ({r.reason}: {r.detail})"
-        print(f"  {name:9s} {outcome} after {r.duration:.1f} s; true behaviours passed: "
+        print(f"  {r.method:9s} {outcome} after {r.duration:.1f} s; true behaviours passed: "
               f"{r.passed}/{len(mission.plan.behaviours)}")
     path = out / "demo_bridge.png"
     save_mission_figure(world, results, path)

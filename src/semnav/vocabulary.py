@@ -39,26 +39,26 @@ LANDMARK_OF: dict[str, str | None] = {
 # Transitions a robot moving forward can make between adjacent regions (both directions
 # where travel allows it). Used to validate plans and to judge which classification
 # mistakes are tolerable (a neighbour in sequence) and which are not.
-_CONNECTORS = ("road", "open_space")
+CONNECTORS = ("road", "open_space")  # ground between landmarks, belonging to none
 TRANSITIONS: frozenset[tuple[str, str]] = frozenset(
     {
         ("approach_bridge", "on_bridge"),
         ("on_bridge", "exit_bridge"),
-        *{("exit_bridge", c) for c in _CONNECTORS},
-        *{(c, "approach_bridge") for c in _CONNECTORS},
+        *{("exit_bridge", c) for c in CONNECTORS},
+        *{(c, "approach_bridge") for c in CONNECTORS},
         ("enter_intersection", "in_intersection"),
         ("in_intersection", "exit_intersection"),
-        *{("exit_intersection", c) for c in _CONNECTORS},
-        *{(c, "enter_intersection") for c in _CONNECTORS},
+        *{("exit_intersection", c) for c in CONNECTORS},
+        *{(c, "enter_intersection") for c in CONNECTORS},
         ("exit_intersection", "enter_intersection"),
         ("exit_bridge", "enter_intersection"),
         ("exit_intersection", "approach_bridge"),
         *{(a, b) for a in ("along_building", "around_building", "past_building")
           for b in ("along_building", "around_building", "past_building") if a != b},
-        *{(c, "past_building") for c in _CONNECTORS},
-        *{("past_building", c) for c in _CONNECTORS},
-        *{(c, "along_building") for c in _CONNECTORS},
-        *{("along_building", c) for c in _CONNECTORS},
+        *{(c, "past_building") for c in CONNECTORS},
+        *{("past_building", c) for c in CONNECTORS},
+        *{(c, "along_building") for c in CONNECTORS},
+        *{("along_building", c) for c in CONNECTORS},
         ("road", "open_space"),
         ("open_space", "road"),
     }

@@ -17,7 +17,10 @@ from semnav.vocabulary import BEHAVIOURS, BEHAVIOUR_ID
 FIGURE_SEED = 0
 
 
-def _run(world, omap, mission, distortion: str, methods=("semantic", "baseline")):
+def run_methods(world, omap, mission, distortion: str, methods=("semantic", "baseline"),
+                seed: int = FIGURE_SEED) -> list:
+    """One mission with each method in turn, on the map distorted by `distortion` (maps
+    kept on the results, for figures)."""
     from semnav.maps.distortions import parse_distortions
     from semnav.nav.method import method_factory
     from semnav.nav.mission import run_missions
@@ -25,7 +28,7 @@ def _run(world, omap, mission, distortion: str, methods=("semantic", "baseline")
     out = []
     for name in methods:
         out += run_missions(world, [mission], method_factory(name), parse_distortions(distortion),
-                            seed=FIGURE_SEED, omap=omap, progress=False, keep_maps=True, mission_keys=[0])
+                            seed=seed, omap=omap, progress=False, keep_maps=True, mission_keys=[0])
     return out
 
 
@@ -91,11 +94,11 @@ def make_figures(out: str | Path) -> list[Path]:
     bridge = sample_missions(world, "short", 1, FIGURE_SEED, omap=omap, task="bridge")[0]
     paths = []
     for distortion, name in (("none", "fig1_aligned.png"), ("rotation:30", "fig1_rotated30.png")):
-        results = _run(world, omap, bridge, distortion)
+        results = run_methods(world, omap, bridge, distortion)
         save_mission_figure(world, results, out / name)
         paths.append(out / name)
     long_mission = sample_missions(world, "long", 1, FIGURE_SEED, omap=omap)[0]
-    (result,) = _run(world, omap, long_mission, "none", methods=("semantic",))
+    (result,) = run_methods(world, omap, long_mission, "none", methods=("semantic",))
     save_recognition_figure(world, result, out / "fig8_recognised.png")
     paths.append(out / "fig8_recognised.png")
     return paths

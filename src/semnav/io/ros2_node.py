@@ -22,7 +22,7 @@ import numpy as np
 from semnav.errors import ConfigError, SemnavError
 from semnav.io.laserscan import LaserScanGeometry, laserscan_to_scan
 from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
-from semnav.io.rosbag import livox_points, odometry_state, pointcloud2_points
+from semnav.io.rosbag import MIN_STEP_SHARE, livox_points, odometry_state, pointcloud2_points
 from semnav.sensors.scan import ScanSpec
 
 INPUT_TYPES = ("pointcloud2", "laserscan", "livox")
@@ -170,7 +170,7 @@ class NavigatorLoop:
         """(behaviour, command fields) to publish for this scan, or None for a scan that
         came sooner than 0.9 dt after the last one stepped: the navigator's smoothing and
         watchdogs count steps of dt, so a 40 Hz scanner must not step it at 40 Hz."""
-        if self.last_step is not None and now - self.last_step < 0.9 * self.params.dt:
+        if self.last_step is not None and now - self.last_step < MIN_STEP_SHARE * self.params.dt:
             return None
         self.last_step = now
         scan = self.convert(msg)

@@ -244,7 +244,7 @@ class BagIngestConfig:
     odom_max_gap: float  # s, farthest odometry may be from a scan for a pose
     min_height: float | None  # m, point band for point clouds (required for them)
     max_height: float | None  # m
-    min_period: float = 0.0  # s; a scan sooner than 0.9 of this after the last one kept is dropped
+    min_period: float = 0.0  # s; a scan sooner than MIN_STEP_SHARE of this after the last one kept is dropped
     bag_time: bool = False  # time messages by the bag's receive time, not their header stamps
     range_min: float = 0.0  # m, closest point kept (point clouds)
 
@@ -252,14 +252,19 @@ class BagIngestConfig:
         return asdict(self)
 
 
+# A scan sooner than this share of the control period after the last one stepped is skipped
+# (the ROS 2 node's rule; the slack absorbs jitter in a scanner running at the control rate).
+MIN_STEP_SHARE = 0.9
+
+
 def decimate(stamps: np.ndarray, min_period: float) -> np.ndarray:
-    """Indices of the scans kept when each must come at least 0.9 min_period after the
-    last one kept: the ROS 2 node's rule, so a replay sees what the node would act on."""
+    """Indices of the scans kept when each must come at least MIN_STEP_SHARE x min_period
+    after the last one kept: the ROS 2 node's rule, so a replay sees what the node acts on."""
     if min_period <= 0:
         return np.arange(len(stamps))
     keep, last = [], -np.inf
     for i, t in enumerate(stamps.tolist()):
-        if t - last >= 0.9 * min_period:
+        if t - last >= MIN_STEP_SHARE * min_period:
             keep.append(i)
             last = t
     return np.asarray(keep, dtype=np.int64)

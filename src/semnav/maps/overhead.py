@@ -363,8 +363,7 @@ def load_map(path: str | Path) -> OverheadMap:
 
 def _inscribed_radius(poly: Polygon) -> float:
     """Radius (m) of the largest disk inside `poly`, about (polylabel's tolerance)."""
-    return float(poly.exterior.distance(polylabel(poly, tolerance=0.1))) if not poly.interiors else \
-        float(poly.boundary.distance(polylabel(poly, tolerance=0.1)))
+    return float(poly.boundary.distance(polylabel(poly, tolerance=0.1)))
 
 
 def _densify_coords(c: np.ndarray, max_edge: float) -> np.ndarray:

@@ -32,7 +32,7 @@ from semnav.maps.overhead import OverheadMap
 from semnav.maps.plan import Plan
 from semnav.nav.method import Observation, Status
 from semnav.policy.tasks import CONNECTOR_POLICY, LANDMARKS
-from semnav.vocabulary import BEHAVIOUR_ID, LANDMARK_OF, TRANSITIONS, are_adjacent
+from semnav.vocabulary import BEHAVIOUR_ID, CONNECTORS, LANDMARK_OF, TRANSITIONS, are_adjacent
 
 UNKNOWN = "unknown"
 
@@ -78,7 +78,7 @@ class NavigatorState:
 class _Counters:
     in_goal: int = 0
     reaching: int | None = None  # the plan step whose goal is being confirmed
-    final_at: float = 0.0  # s, when the latest subgoal was confirmed
+    advanced_at: float = 0.0  # s, when the plan cursor last advanced
     settled: bool = False  # the final behaviour's settling is over: brake from now on
     beyond: int = 0  # consecutive steps in a behaviour past the plan's final one
     slow_since: float | None = None
@@ -203,10 +203,10 @@ class SemanticNavigator:
                 self._c.in_goal += 1
             else:
                 self._c.reaching, self._c.in_goal = reached, int(reached is not None)
-            dwelt = self._t - self._c.final_at >= cfg.min_dwell or self._subgoal == 0
+            dwelt = self._t - self._c.advanced_at >= cfg.min_dwell or self._subgoal == 0
             if reached is not None and self._c.in_goal >= cfg.confirm_steps and dwelt:
                 self._subgoal = reached + 1
-                self._c.final_at = self._t
+                self._c.advanced_at = self._t
                 self._c.reaching, self._c.in_goal = None, 0
                 self._c.lost_since = None
 
@@ -219,11 +219,11 @@ class SemanticNavigator:
         # previous behaviour or its landmark (an approach_bridge read in a bridge's exit
         # road), or one that cannot follow it (an exit_intersection read there) does not.
         final = steps[-1]
-        settle_time = cfg.settle_time_open if final.goal in ("road", "open_space") else cfg.settle_time
+        settle_time = cfg.settle_time_open if final.goal in CONNECTORS else cfg.settle_time
         follows = ((final.goal, current) in TRANSITIONS and current != final.start
                    and LANDMARK_OF[current] != LANDMARK_OF[final.start])
         self._c.beyond = self._c.beyond + 1 if follows else 0
-        settling = (self._subgoal >= len(steps) and self._t - self._c.final_at < settle_time
+        settling = (self._subgoal >= len(steps) and self._t - self._c.advanced_at < settle_time
                     and self._c.beyond < cfg.confirm_steps and not self._c.settled)
         self._c.settled |= self._subgoal >= len(steps) and not settling
         if self._subgoal >= len(steps) and not settling:
@@ -246,12 +246,12 @@ class SemanticNavigator:
     # --- helpers ---------------------------------------------------------------------------
     def _reached(self, current: str) -> int | None:
         """The plan step whose goal the robot is in: the active one, or one of the next
-        `skip_ahead` when the classifier missed a short `skippable` region in between (an
-        intersection core crossed in two seconds, the paper's most confused behaviour; the
+        `skip_ahead` when the classifier missed a short `skippable` region in between (the
         few metres of road between one landmark's exit and the next one's approach).
-        Never while still in the active start. Building regions are not skippable: a
-        robot that rounds a corner before it has been along the facade has not done what
-        the plan said, and must go back along it."""
+        Never while still in the active start. Intersection cores are not skippable: a
+        road L-bend read as an arm and then an exit would otherwise count as a crossing.
+        Nor are building regions: a robot that rounds a corner before it has been along
+        the facade has not done what the plan said, and must go back along it."""
         steps, p = self.plan.steps, self._subgoal
         if current == steps[p].goal:
             return p

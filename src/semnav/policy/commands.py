@@ -8,7 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from semnav.cliutil import non_negative_int, positive_int
+from semnav.cliutil import fraction, non_negative_int, positive_int
 from semnav.errors import ConfigError
 
 
@@ -26,12 +26,13 @@ def register(sub) -> None:
     t.add_argument("--steps", type=positive_int, default=64, help="steps per robot per iteration")
     t.add_argument("--minutes", type=float, default=None, help="wall-clock budget (stops at a checkpoint)")
     t.add_argument("--threads", type=positive_int, default=1, help="CPU threads")
-    t.add_argument("--label-noise", type=float, default=0.0, help="probability of a random observed label per step")
+    t.add_argument("--label-noise", type=fraction, default=0.0, help="probability of a random observed label per step")
     t.add_argument("--bearing-noise", type=float, default=45.0, help="deg, max bearing error during training")
     t.add_argument("--observed-labels", choices=("truth", "learned"), default="truth",
                    help="C_t the policy observes: the labeller's, or the shipped perception model's "
                         "(as at deployment); rewards always use the truth")
-    t.add_argument("--moving-agents", type=non_negative_int, default=0, help="pedestrians walking each training world's roads")
+    t.add_argument("--moving-agents", type=non_negative_int, default=0,
+                   help="pedestrians walking each training world's roads")
     t.add_argument("--export", default=None, help="after training, export the policy into this folder")
     t.set_defaults(func=_train)
 
@@ -78,8 +79,6 @@ def _train(args: argparse.Namespace) -> int:
     from semnav.policy.dgppo import DGPPOConfig, train
     from semnav.policy.env import EnvConfig
 
-    if not 0.0 <= args.label_noise <= 1.0:
-        raise ConfigError(f"--label-noise must be in [0, 1], got {args.label_noise}")
     cfg = DGPPOConfig(iterations=args.iterations, n_envs=args.envs, n_steps=args.steps, seed=args.seed,
                       minutes=args.minutes, torch_threads=args.threads,
                       env=EnvConfig(landmark=args.landmark, label_noise=args.label_noise,

@@ -22,12 +22,11 @@ from shapely.geometry.base import BaseGeometry
 from semnav.errors import ConfigError
 from semnav.maps.plan import BEARING_RADIUS, transition_bearing
 from semnav.sim.labeller import GroundTruthLabeller
-from semnav.vocabulary import BEHAVIOUR_ID, BEHAVIOURS, LANDMARK_OF, TRANSITIONS
+from semnav.vocabulary import BEHAVIOUR_ID, BEHAVIOURS, CONNECTORS, LANDMARK_OF, TRANSITIONS
 from semnav.world.model import REGION_KINDS, REGION_PRIORITY, World
 
 LANDMARKS = ("bridge", "building", "intersection")
 CONNECTOR_POLICY = "building"  # the landmark policy that also learns road <-> open space
-_CONNECTORS = {"road", "open_space"}
 
 
 def landmark_transitions(landmark: str) -> list[tuple[int, int]]:
@@ -36,7 +35,7 @@ def landmark_transitions(landmark: str) -> list[tuple[int, int]]:
         raise ConfigError(f"unknown landmark {landmark!r}; expected one of {', '.join(LANDMARKS)}")
     own = {b for b, lm in LANDMARK_OF.items() if lm == landmark}
     pairs = [(a, b) for a, b in TRANSITIONS
-             if (a in own or b in own) and {a, b} <= own | _CONNECTORS]
+             if (a in own or b in own) and {a, b} <= own | set(CONNECTORS)]
     if landmark == CONNECTOR_POLICY:
         # Road <-> open space belongs to no landmark; the building policy learns it, since
         # its fields are where roads open into open ground (and the navigator uses it there).

@@ -232,14 +232,15 @@ def _nearest_in_neighbourhood_py(points, seg, cell_start, cell_items, x0, y0, ce
 # mission batch, one Gym env) the thread pool's start-up dominates, by 50x on a busy
 # 2-core machine; prange runs as a plain loop in the serial build.
 PARALLEL_MIN_RAYS = 8192
+PARALLEL_MIN_POINTS = PARALLEL_MIN_RAYS // 36  # a nearest-segment query costs about a scan's worth of rays
 
 
 def _build(py_func, parallel: bool):
     """A cached njit build of a copy of `py_func` under its own name. numba's on-disk cache
-    is keyed by the function's name and signature, not by `parallel`: two builds of one
-    function share an entry, and the serial one then loads the parallel machine code,
-    whose OpenMP start-up also resets torch's thread count (measured: 1.4 ms per call
-    for 25 robots instead of 4 us, and 2 torch threads fighting in every navigator step)."""
+    keys an entry by the function's name, signature and bytecode, not by `parallel`, so two
+    builds of one function would share an entry and one could load the other's machine
+    code. With such shared entries (left from an earlier session) small batches ran with
+    torch reset to 2 threads: 1.4 ms per 25-robot query instead of 4 us."""
     twin = types.FunctionType(py_func.__code__, py_func.__globals__, py_func.__name__, py_func.__defaults__,
                               py_func.__closure__)
     twin.__qualname__ = f"{py_func.__qualname__}_{'parallel' if parallel else 'serial'}"
@@ -258,5 +259,5 @@ def _cast_grid(origins, yaws, angles, *rest):
 
 
 def _nearest_in_neighbourhood(points, *rest):
-    kernel = _nearest_parallel if len(points) * 36 >= PARALLEL_MIN_RAYS else _nearest_serial
+    kernel = _nearest_parallel if len(points) >= PARALLEL_MIN_POINTS else _nearest_serial
     kernel(points, *rest)

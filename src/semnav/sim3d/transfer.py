@@ -76,12 +76,12 @@ PAPER = {"table2": {"suburban": (0.90, 0.70), "urban": (0.80, 0.70), "rural": (0
 
 @lru_cache(maxsize=1)
 def _semantic_models():
-    from semnav.perception.classifier import default_classifier
-    from semnav.policy.inference import TransitionPolicy
+    """(classifier, policies, fingerprint): the navigator's shipped models (loaded once per
+    process, with its thread settings) and which files they were."""
+    from semnav.nav.navigator import _default_models
 
     fingerprint = shipped_models()  # read beside the loading: the files may be replaced later
-    policies = {lm: TransitionPolicy.load_default(lm) for lm in ("bridge", "building", "intersection")}
-    return default_classifier(), policies, fingerprint
+    return (*_default_models(), fingerprint)
 
 
 def semantic_method() -> Method:
