@@ -193,3 +193,24 @@ def test_settling_stops_when_the_next_landmark_is_seen():
     assert calls == 9
     run(nav, 3)  # ... the next landmark's entry does, for good
     assert len(policies["bridge"].calls) == calls
+
+
+def test_an_entry_read_while_travelling_away_from_its_bearing_does_not_count():
+    """The plan enters an intersection heading south (bearing -90 deg). An arm read while
+    the robot drives west (a road bend that looks like a junction) is not the arm; the
+    same reading once the robot travels south is."""
+    plan = Plan([PlanStep("road", "enter_intersection", -np.pi / 2),
+                 PlanStep("enter_intersection", "in_intersection", -np.pi / 2)])
+    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, heading_time=0.1)
+    nav = SemanticNavigator(ScriptedClassifier(["road"] * 3 + ["enter_intersection"] * 20),
+                            {"intersection": RecordingPolicy()}, cfg)
+    nav.reset(None, plan, 0.0)
+    west = [s.subgoal for s in run(nav, 10, velocity=(-1.0, 0.0))]
+    assert west[-1] == 0
+    south_west = [s.subgoal for s in run(nav, 3, velocity=(-0.6, -1.0))]  # 31 deg off the bearing
+    assert south_west[-1] == 1
+    ungated = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, heading_tolerance=None)
+    nav = SemanticNavigator(ScriptedClassifier(["road"] * 3 + ["enter_intersection"] * 20),
+                            {"intersection": RecordingPolicy()}, ungated)
+    nav.reset(None, plan, 0.0)
+    assert [s.subgoal for s in run(nav, 10, velocity=(-1.0, 0.0))][-1] == 1

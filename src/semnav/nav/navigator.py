@@ -7,10 +7,15 @@ acceleration and its state:
 1. the live classifier names the scan's behaviour; a temporal smoother steadies it;
 2. the plan cursor advances from subgoal (C_s, C_g) to the next when the smoothed
    behaviour has been C_g for `confirm_steps` steps (or the goal of one of the next
-   `skip_ahead` steps, when the classifier missed a short region in between), and not
-   sooner than `min_dwell` after the previous advance;
+   `skip_ahead` steps, when the classifier missed a short region in between), not
+   sooner than `min_dwell` after the previous advance, and, for the entries of a bridge
+   or an intersection (`heading_gated`), only while the robot travels within
+   `heading_tolerance` of the step's bearing: the plan's one metric hint rules out a
+   road bend read as a junction arm, or the way back read as the next landmark;
 3. the policy of the active pair's landmark (the goal's, else the start's) is asked for an
-   acceleration from (scan, velocity, yaw, C_t, C_s, C_g, bearing);
+   acceleration from (scan, velocity, yaw, C_t, C_s, C_g, bearing), and a LiDAR
+   braking filter (`semnav.nav.safety`) caps it so that the robot can always stop
+   short of what the scan shows;
 4. once the plan's final behaviour is confirmed, it drives on for up to `settle_time`
    (longer into road or open space, whose edges the classifier names a few metres early)
    unless it sees the next region already, then brakes to a stop and reports done;
@@ -31,6 +36,8 @@ import numpy as np
 from semnav.maps.overhead import OverheadMap
 from semnav.maps.plan import Plan
 from semnav.nav.method import Observation, Status
+from semnav.nav.safety import SafetyConfig, safe_accelerations
+from semnav.sensors.scan import ScanSpec
 from semnav.policy.tasks import CONNECTOR_POLICY, LANDMARKS
 from semnav.vocabulary import BEHAVIOUR_ID, CONNECTORS, LANDMARK_OF, TRANSITIONS, are_adjacent
 
@@ -56,6 +63,11 @@ class NavigatorConfig:
     stuck_time: float = 20.0  # s
     lost_time: float = 25.0  # s in a behaviour unrelated to the active pair before giving up
     fallback_landmark: str = CONNECTOR_POLICY  # policy for pairs with no landmark (road <-> open space)
+    heading_tolerance: float | None = np.deg2rad(60.0)  # rad; entering a gated behaviour counts only
+    #                        while the robot travels within this of the step's bearing (None: off)
+    heading_gated: tuple[str, ...] = ("approach_bridge", "enter_intersection", "in_intersection")
+    heading_time: float = 1.0  # s, time constant of the travel-direction average
+    safety: SafetyConfig | None = SafetyConfig()  # LiDAR braking filter on the policy's command (None: off)
 
 
 @dataclass
@@ -82,6 +94,7 @@ class _Counters:
     settled: bool = False  # the final behaviour's settling is over: brake from now on
     beyond: int = 0  # consecutive steps in a behaviour past the plan's final one
     slow_since: float | None = None
+    travel: np.ndarray = field(default_factory=lambda: np.zeros(2))  # m/s, averaged velocity
     lost_since: float | None = None
     history: list[tuple[float, str, int]] = field(default_factory=list)  # (t, smoothed, subgoal) on changes
 
@@ -95,16 +108,19 @@ class SemanticNavigator:
     name = "semantic"
     uses_true_pose = False
 
-    def __init__(self, classifier, policies, config: NavigatorConfig = NavigatorConfig(), dt: float = 0.1) -> None:
+    def __init__(self, classifier, policies, config: NavigatorConfig = NavigatorConfig(), dt: float = 0.1,
+                 spec: ScanSpec | None = None) -> None:
         """`classifier`: has `predict(scan) -> Prediction(label, confidence, ...)`.
         `policies`: a mapping landmark -> policy with `act(scan, velocity, yaw, current,
-        start, goal, bearing) -> (N, 2)`."""
+        start, goal, bearing) -> (N, 2)`. `spec`: the scans' layout, for the safety filter
+        (default: the classifier's `spec`, else the default ScanSpec)."""
         from semnav.perception.classifier import BehaviourSmoother
 
         self.classifier = classifier
         self._policies = policies
         self.config = config
         self.dt = dt
+        self.spec = spec or getattr(classifier, "spec", None) or ScanSpec()
         self.smoother = BehaviourSmoother(config.smoothing_window, config.smoothing)
         self.plan: Plan | None = None
 
@@ -183,6 +199,16 @@ class SemanticNavigator:
         for policy, members, requests in asks.values():
             cur, start, goal, bearing = (np.array(col) for col in zip(*requests))
             accel[members] = policy.act(scans[members], velocity[members], yaw[members], cur, start, goal, bearing)
+        filtered: dict[tuple[int, int], list[int]] = {}
+        for members in (m for _, m, _ in asks.values()):
+            for k in members:
+                nav = navigators[k]
+                if nav.config.safety is not None:
+                    filtered.setdefault((id(nav.config.safety), id(nav.spec)), []).append(k)
+        for members in filtered.values():
+            nav = navigators[members[0]]
+            accel[members] = safe_accelerations(scans[members], yaw[members], velocity[members], accel[members],
+                                                nav.spec, nav.config.safety)
         return accel
 
     def _advance(self, label: str, confidence: float, velocity: np.ndarray) -> tuple[int, int, int, float] | None:
@@ -204,7 +230,9 @@ class SemanticNavigator:
             else:
                 self._c.reaching, self._c.in_goal = reached, int(reached is not None)
             dwelt = self._t - self._c.advanced_at >= cfg.min_dwell or self._subgoal == 0
-            if reached is not None and self._c.in_goal >= cfg.confirm_steps and dwelt:
+            self._c.travel += min(1.0, self.dt / cfg.heading_time) * (velocity - self._c.travel)
+            if reached is not None and self._c.in_goal >= cfg.confirm_steps and dwelt \
+                    and self._heading_agrees(steps[reached]):
                 self._subgoal = reached + 1
                 self._c.advanced_at = self._t
                 self._c.reaching, self._c.in_goal = None, 0
@@ -263,6 +291,18 @@ class SemanticNavigator:
             if current == steps[k].goal:
                 return k
         return None
+
+    def _heading_agrees(self, step) -> bool:
+        """False when `step` enters a gated behaviour while the robot travels away from its
+        bearing: a road L-bend read as an intersection arm, or the way back to a bridge."""
+        cfg = self.config
+        if cfg.heading_tolerance is None or step.goal not in cfg.heading_gated:
+            return True
+        speed = float(np.linalg.norm(self._c.travel))
+        if speed < cfg.stuck_speed:
+            return True
+        heading = np.arctan2(self._c.travel[1], self._c.travel[0])
+        return abs(np.angle(np.exp(1j * (heading - step.bearing)))) <= cfg.heading_tolerance
 
     def _landmark(self, start: str, goal: str) -> str:
         return LANDMARK_OF[goal] or LANDMARK_OF[start] or self.config.fallback_landmark

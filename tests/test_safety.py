@@ -1,0 +1,63 @@
+import numpy as np
+
+from semnav.nav.safety import SafetyConfig, safe_accelerations
+from semnav.sensors.scan import ScanSpec
+from semnav.sim.batch import BatchSim
+from semnav.sim.dynamics import RobotConfig
+from tests.worlds import building_field
+
+SPEC = ScanSpec()
+CFG = SafetyConfig()
+
+
+def test_a_wall_ahead_caps_the_speed_at_the_braking_limit():
+    """Beam 0 sees a return at r ahead of a robot moving east at 2 m/s: the next velocity
+    towards it may be at most sqrt(2 b (r - radius - margin)), here 2.1 m/s."""
+    scan = np.full((1, 36), 15.0)
+    scan[0, 0] = CFG.radius + CFG.margin + 2.1 ** 2 / (2 * CFG.decel)
+    accel = safe_accelerations(scan, np.zeros(1), np.array([[2.0, 0.0]]), np.array([[2.0, 0.5]]), SPEC, CFG)
+    np.testing.assert_allclose(accel, [[1.0, 0.5]], atol=1e-9)  # (2.1 - 2.0) / dt; the side component is free
+    scan[0, 0] = 0.6  # 0.1 m of clearance: brake as hard as the robot can
+    accel = safe_accelerations(scan, np.zeros(1), np.array([[2.0, 0.0]]), np.array([[2.0, 0.0]]), SPEC, CFG)
+    assert accel[0, 0] == -CFG.accel_max
+
+
+def test_safe_commands_pass_unchanged():
+    rng = np.random.default_rng(0)
+    n = 64
+    yaw = rng.uniform(-np.pi, np.pi, n)
+    velocity = rng.uniform(-1.0, 1.0, (n, 2))
+    accel = rng.uniform(-2.0, 2.0, (n, 2))
+    open_ground = np.full((n, 36), 15.0)
+    np.testing.assert_array_equal(safe_accelerations(open_ground, yaw, velocity, accel, SPEC, CFG), accel)
+    # a wall beside the robot (beam 9, 90 deg left) does not slow travel along it
+    beside = open_ground[:1].copy()
+    beside[0, 9] = 1.0
+    np.testing.assert_allclose(safe_accelerations(beside, np.zeros(1), np.array([[2.0, 0.0]]),
+                                                  np.array([[0.0, 0.0]]), SPEC, CFG), [[0.0, 0.0]], atol=1e-12)
+
+
+def test_full_throttle_at_a_building_never_touches_it():
+    """Robots around a building, each pushed at 2 m/s^2 straight or obliquely at it: the
+    unfiltered ones hit it, the filtered ones stop short or slide along its faces."""
+    world = building_field()
+    robot = RobotConfig()
+    angles = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+    centre = np.array([90.0, 0.0])
+    start = centre + 18.0 * np.column_stack([np.cos(angles), np.sin(angles)])
+    push = -2.0 * np.column_stack([np.cos(angles + 0.3), np.sin(angles + 0.3)])
+
+    def drive(filtered: bool) -> np.ndarray:
+        sim = BatchSim([world], np.zeros(len(start), dtype=np.int64), robot, SPEC)
+        obs = sim.reset(start, angles + np.pi)
+        hit = np.zeros(len(start), dtype=bool)
+        for _ in range(150):
+            accel = push.copy()
+            if filtered:
+                accel = safe_accelerations(obs.scan, sim.yaw, sim.vel, accel, SPEC, CFG)
+            obs = sim.step(accel)
+            hit |= obs.collided
+        return hit
+
+    assert drive(filtered=False).sum() >= 12
+    assert not drive(filtered=True).any()
