@@ -294,13 +294,13 @@ class SemanticNavigator:
 
     def _heading_agrees(self, step) -> bool:
         """False when `step` enters a gated behaviour while the robot travels away from its
-        bearing: a road L-bend read as an intersection arm, or the way back to a bridge."""
+        bearing (a road L-bend read as an intersection arm, or the way back to a bridge), or
+        does not travel at all (a start at the edge of a core, read as inside it)."""
         cfg = self.config
         if cfg.heading_tolerance is None or step.goal not in cfg.heading_gated:
             return True
-        speed = float(np.linalg.norm(self._c.travel))
-        if speed < cfg.stuck_speed:
-            return True
+        if float(np.linalg.norm(self._c.travel)) < cfg.stuck_speed:
+            return False  # no direction of travel yet: the start of a mission, or held up
         heading = np.arctan2(self._c.travel[1], self._c.travel[0])
         return abs(np.angle(np.exp(1j * (heading - step.bearing)))) <= cfg.heading_tolerance
 
