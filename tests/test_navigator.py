@@ -205,6 +205,7 @@ def test_an_entry_read_while_travelling_away_from_its_bearing_does_not_count():
     nav = SemanticNavigator(ScriptedClassifier(["road"] * 3 + ["enter_intersection"] * 20),
                             {"intersection": RecordingPolicy()}, cfg)
     nav.reset(None, plan, 0.0)
+    assert [s.subgoal for s in run(nav, 6, velocity=(0.0, 0.0))][-1] == 0  # no travel, no direction
     west = [s.subgoal for s in run(nav, 10, velocity=(-1.0, 0.0))]
     assert west[-1] == 0
     south_west = [s.subgoal for s in run(nav, 3, velocity=(-0.6, -1.0))]  # 31 deg off the bearing
