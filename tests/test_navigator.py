@@ -182,7 +182,8 @@ def test_a_missed_short_region_is_skipped_but_not_a_repeated_start():
 
 
 def test_settling_stops_when_the_next_landmark_is_seen():
-    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time_open=5.0)  # one step confirms
+    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time_open=5.0,
+                          settle_exit_steps=1)  # one step confirms, one step beyond ends settling
     nav, policies = navigator(["approach_bridge", "on_bridge", "exit_bridge", "road", "exit_bridge", "road",
                                "approach_bridge", "exit_intersection", "road", "enter_intersection", "road",
                                "road"], cfg)
@@ -215,3 +216,16 @@ def test_an_entry_read_while_travelling_away_from_its_bearing_does_not_count():
                             {"intersection": RecordingPolicy()}, ungated)
     nav.reset(None, plan, 0.0)
     assert [s.subgoal for s in run(nav, 10, velocity=(-1.0, 0.0))][-1] == 1
+
+
+def test_a_short_read_of_the_next_landmark_does_not_end_settling():
+    """An approach_bridge read for 2 steps in an intersection's exit road (a false reading
+    there) does not stop the robot short of the road; 3 steps do, with settle_exit_steps 3."""
+    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time_open=5.0,
+                          settle_exit_steps=3)
+    nav, policies = navigator(["approach_bridge", "on_bridge", "exit_bridge", "road"] + ["enter_intersection"] * 2
+                              + ["road"] * 3 + ["enter_intersection"] * 3 + ["road"] * 3, cfg)
+    run(nav, 9)
+    assert len(policies["bridge"].calls) == 9
+    run(nav, 6)
+    assert len(policies["bridge"].calls) == 11  # the third step beyond ends it

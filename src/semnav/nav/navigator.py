@@ -55,8 +55,9 @@ class NavigatorConfig:
     #                        is metres across, so faster sequences are flicker at a border
     skip_ahead: int = 2  # later plan steps whose goal also counts (a missed short region) ...
     skippable: tuple[str, ...] = ("road",)  # ... when the regions skipped are these
-    settle_time: float = 1.0  # s the last policy keeps driving after the final behaviour is confirmed ...
+    settle_time: float = 4.0  # s the last policy keeps driving after the final behaviour is confirmed ...
     settle_time_open: float = 5.0  # s ... when that behaviour is road or open space (large, fuzzy edges)
+    settle_exit_steps: int = 8  # smoothed steps in a region beyond the final one that end settling
     stop_gain: float = 2.0  # 1/s, braking a = -stop_gain * v once settled in the final behaviour
     done_speed: float = 0.05  # m/s below which a braking robot has stopped
     stuck_speed: float = 0.15  # m/s; slower than this for stuck_time is no progress
@@ -252,7 +253,7 @@ class SemanticNavigator:
                    and LANDMARK_OF[current] != LANDMARK_OF[final.start])
         self._c.beyond = self._c.beyond + 1 if follows else 0
         settling = (self._subgoal >= len(steps) and self._t - self._c.advanced_at < settle_time
-                    and self._c.beyond < cfg.confirm_steps and not self._c.settled)
+                    and self._c.beyond < cfg.settle_exit_steps and not self._c.settled)
         self._c.settled |= self._subgoal >= len(steps) and not settling
         if self._subgoal >= len(steps) and not settling:
             if speed < cfg.done_speed and self._status is Status.RUNNING:
