@@ -61,3 +61,19 @@ def test_full_throttle_at_a_building_never_touches_it():
 
     assert drive(filtered=False).sum() >= 12
     assert not drive(filtered=True).any()
+
+
+def test_a_box_footprint_extends_to_its_edges():
+    """A 4 x 2 m box: 2 m ahead, 1 m to the side, and sqrt(5) to a corner (26.6 deg)."""
+    from semnav.nav.safety import footprint_extent
+
+    cfg = SafetyConfig(box=(2.0, 1.0))
+    corner = np.arctan2(1.0, 2.0)
+    np.testing.assert_allclose(footprint_extent(np.array([0.0, np.pi / 2, np.pi, corner, -corner]), cfg),
+                               [2.0, 1.0, 2.0, np.sqrt(5.0), np.sqrt(5.0)])
+    np.testing.assert_allclose(footprint_extent(np.array([0.3, 2.0]), SafetyConfig(radius=0.4)), [0.4, 0.4])
+    # a return 2.5 m ahead leaves the box 0.3 m of clearance beyond its margin: a crawl only
+    scan = np.full((1, 36), 15.0)
+    scan[0, 0] = 2.5
+    accel = safe_accelerations(scan, np.zeros(1), np.array([[1.0, 0.0]]), np.array([[0.0, 0.0]]), SPEC, cfg)
+    np.testing.assert_allclose(accel[0, 0], (np.sqrt(2 * cfg.decel * 0.3) - 1.0) / cfg.dt)

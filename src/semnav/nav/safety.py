@@ -2,7 +2,9 @@
 each beam, applied to the acceleration a policy asks for.
 
 For beam i, pointing along the world-frame unit vector d_i with range r_i, the clearance
-is c_i = r_i - radius - margin. Moving towards that return at speed v . d_i, the robot
+is c_i = r_i - e_i - margin, e_i being the footprint's extent along the beam: the radius
+of a disk robot, or min(L / |cos a_i|, W / |sin a_i|) for a box of half-length L and
+half-width W (a car), a_i the beam's angle from forward. Moving towards that return at speed v . d_i, the robot
 can still stop before it if
 
     h_i(v) = c_i - max(0, v . d_i)^2 / (2 b) >= 0,
@@ -33,7 +35,8 @@ from semnav.sensors.scan import ScanSpec
 class SafetyConfig:
     """The robot and margins the braking filter assumes."""
 
-    radius: float = 0.3  # m, the robot's disk (RobotConfig.radius)
+    radius: float = 0.3  # m, the robot's disk (RobotConfig.radius) ...
+    box: tuple[float, float] | None = None  # m, ... or a box footprint: (half-length, half-width)
     margin: float = 0.2  # m kept between the disk and any return
     decel: float = 1.5  # m/s^2 counted on for braking (below the 2 m/s^2 per-axis limit)
     accel_max: float = 2.0  # m/s^2 per axis, the robot's clip
@@ -51,7 +54,7 @@ def safe_accelerations(scans: np.ndarray, yaw: np.ndarray, velocity: np.ndarray,
     velocity = np.asarray(velocity, dtype=np.float64)
     angles = yaw[:, None] + spec.angles[None, :]
     directions = np.stack([np.cos(angles), np.sin(angles)], axis=-1)  # (N, B, 2)
-    clearance = spec.sanitize(scans) - cfg.radius - cfg.margin
+    clearance = spec.sanitize(scans) - footprint_extent(spec.angles, cfg)[None, :] - cfg.margin
     limit = np.sqrt(2.0 * cfg.decel * np.maximum(clearance, 0.0))  # (N, B) m/s towards each return
     target = velocity + accel * cfg.dt
     rows = np.arange(len(target))
@@ -64,3 +67,13 @@ def safe_accelerations(scans: np.ndarray, yaw: np.ndarray, velocity: np.ndarray,
         changed |= over > 0
     filtered = np.clip((target - velocity) / cfg.dt, -cfg.accel_max, cfg.accel_max)
     return np.where(changed[:, None], filtered, accel)
+
+
+def footprint_extent(angles: np.ndarray, cfg: SafetyConfig) -> np.ndarray:
+    """Distance (m) from the robot's centre to the edge of its footprint along each body-frame
+    angle: the disk's radius, or where the ray leaves the box."""
+    if cfg.box is None:
+        return np.full(len(angles), cfg.radius)
+    half_length, half_width = cfg.box
+    with np.errstate(divide="ignore"):
+        return np.minimum(half_length / np.abs(np.cos(angles)), half_width / np.abs(np.sin(angles)))

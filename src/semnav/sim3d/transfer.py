@@ -42,7 +42,9 @@ from semnav.maps.overhead import OverheadMap
 from semnav.maps.plan import Plan
 from semnav.nav.method import Method, Observation, Status
 from semnav.nav.mission import judge
+from semnav.nav.safety import SafetyConfig
 from semnav.sim3d.sim import Sim3D, Sim3DConfig
+from semnav.sim3d.vehicle import CarConfig
 from semnav.vocabulary import BEHAVIOURS
 
 SKEW30 = "skew:30"
@@ -85,11 +87,18 @@ def _semantic_models():
 
 
 def semantic_method() -> Method:
-    """The semantic navigator on the shipped 2D-trained models (loaded once per process)."""
-    from semnav.nav.navigator import SemanticNavigator
+    """The semantic navigator on the shipped 2D-trained models (loaded once per process),
+    its braking filter sized for the car."""
+    from semnav.nav.navigator import NavigatorConfig, SemanticNavigator
 
     classifier, policies, _ = _semantic_models()
-    return SemanticNavigator(classifier, policies)
+    return SemanticNavigator(classifier, policies, NavigatorConfig(safety=car_safety(CarConfig())))
+
+
+def car_safety(car: CarConfig) -> SafetyConfig:
+    """The navigator's LiDAR braking filter for a car: its box footprint (the LiDAR at its
+    centre), three quarters of its brakes, its control period."""
+    return SafetyConfig(box=(car.length / 2, car.width / 2), decel=0.75 * car.brake_max, dt=car.dt)
 
 
 def baseline_method() -> Method:
