@@ -308,3 +308,16 @@ def test_moving_agents_walk_the_training_worlds_and_the_lidar_sees_them():
     assert scan[0] == pytest.approx(1.5 - agent[2], abs=0.05)
     with pytest.raises(ConfigError, match="moving_agents"):
         EnvConfig(moving_agents=-1)
+
+
+def test_spawns_draw_speed_and_heading_within_their_ranges():
+    """--spawn-speed / --spawn-yaw-noise: start speed in [0, x] along a heading within +-y
+    of the task's bearing, both ranges actually used (a robot arriving at a turn)."""
+    cfg = EnvConfig(landmark="intersection", spawn_speed_max=2.0, spawn_yaw_noise_deg=90.0)
+    pool = make_pool(cfg, [0, 1])
+    env = TransitionVecEnv(cfg, pool, 256, np.random.default_rng(0))
+    env.reset()
+    speed = np.linalg.norm(env.sim.vel, axis=1)
+    off = np.abs(np.angle(np.exp(1j * (np.arctan2(env.sim.vel[:, 1], env.sim.vel[:, 0]) - env.bearing_true))))
+    assert speed.max() <= 2.0 and speed.max() > 1.8
+    assert off.max() <= np.deg2rad(90.0) + 1e-9 and off.max() > np.deg2rad(75.0)

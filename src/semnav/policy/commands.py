@@ -8,7 +8,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from semnav.cliutil import fraction, non_negative_int, positive_int
+from semnav.cliutil import fraction, non_negative_float, non_negative_int, positive_int
 from semnav.errors import ConfigError
 
 
@@ -33,6 +33,11 @@ def register(sub) -> None:
                         "(as at deployment); rewards always use the truth")
     t.add_argument("--moving-agents", type=non_negative_int, default=0,
                    help="pedestrians walking each training world's roads")
+    t.add_argument("--spawn-speed", type=non_negative_float, default=1.0,
+                   help="m/s, episodes start at a speed drawn from U(0, x) along the initial heading")
+    t.add_argument("--spawn-yaw-noise", type=non_negative_float, default=20.0,
+                   help="deg, episodes start heading along the bearing + U(-x, x): 90 includes arriving "
+                        "at a turn straight on, as a robot does from the previous plan step")
     t.add_argument("--export", default=None, help="after training, export the policy into this folder")
     t.set_defaults(func=_train)
 
@@ -83,7 +88,8 @@ def _train(args: argparse.Namespace) -> int:
                       minutes=args.minutes, torch_threads=args.threads,
                       env=EnvConfig(landmark=args.landmark, label_noise=args.label_noise,
                                     bearing_noise_deg=args.bearing_noise, observed_labels=args.observed_labels,
-                                    moving_agents=args.moving_agents))
+                                    moving_agents=args.moving_agents, spawn_speed_max=args.spawn_speed,
+                                    spawn_yaw_noise_deg=args.spawn_yaw_noise))
     command = "semnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     Path(args.out).mkdir(parents=True, exist_ok=True)
     with (Path(args.out) / "command.txt").open("a") as f:  # the first line trained it; later ones resumed it
