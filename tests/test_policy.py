@@ -321,3 +321,31 @@ def test_spawns_draw_speed_and_heading_within_their_ranges():
     off = np.abs(np.angle(np.exp(1j * (np.arctan2(env.sim.vel[:, 1], env.sim.vel[:, 0]) - env.bearing_true))))
     assert speed.max() <= 2.0 and speed.max() > 1.8
     assert off.max() <= np.deg2rad(90.0) + 1e-9 and off.max() > np.deg2rad(75.0)
+
+
+def test_an_exit_is_reached_only_through_the_arm_the_bearing_points_to():
+    """A 4-way junction: each in -> exit task's goal is one arm. A robot heading out of
+    another arm reads exit_intersection too, but has not reached the goal."""
+    from tests.worlds import cross_intersection
+
+    world = cross_intersection()
+    tasks = [t for t in pose_tasks(world, "intersection", np.random.default_rng(0))
+             if (t.start, t.goal) == (B["in_intersection"], B["exit_intersection"])]
+    assert len(tasks) >= 3
+    from semnav.policy.env import PosedWorld
+
+    cfg = EnvConfig(landmark="intersection")
+    pool = [PosedWorld(world, {(t.start, t.goal): [t] for t in tasks[:1]})]
+    env = TransitionVecEnv(cfg, pool, 1, np.random.default_rng(0))
+    env.reset()
+    task = tasks[0]
+    heading = np.array([np.cos(task.bearing), np.sin(task.bearing)])
+    lab = GroundTruthLabeller(world)
+    for turn, expect in ((0.0, True), (np.pi / 2, False), (-np.pi / 2, False)):
+        c, s = np.cos(turn), np.sin(turn)
+        direction = np.array([c * heading[0] - s * heading[1], s * heading[0] + c * heading[1]])
+        point = 10.0 * direction  # 10 m out along an arm, past the 8 m core
+        yaw = np.arctan2(direction[1], direction[0])
+        assert lab(point[None], np.array([yaw]))[0] == B["exit_intersection"]
+        env.sim.reset_robots(np.array([0]), point[None], np.array([yaw]))
+        assert bool(env._in_goal_area()[0]) is expect

@@ -29,6 +29,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+import shapely
 
 from semnav.errors import ConfigError
 from semnav.policy.observation import body_to_world, build_observation, obs_dim
@@ -162,6 +163,7 @@ class TransitionVecEnv:
         self.obs_dim = obs_dim(cfg.spec)
         n = n_envs
         self.start = np.zeros(n, np.int64)
+        self.goal_area: list = [None] * n  # the posed C_g piece: another piece with its label is not the goal
         self.goal = np.zeros(n, np.int64)
         self.bearing_true = np.zeros(n)
         self.bearing_obs = np.zeros(n)
@@ -193,6 +195,7 @@ class TransitionVecEnv:
                 err = np.deg2rad(self.rng.uniform(-cfg.bearing_noise_deg, cfg.bearing_noise_deg))
             task = options[self.rng.integers(len(options))]
             self.start[i], self.goal[i] = task.start, task.goal
+            self.goal_area[i] = task.goal_area
             self.bearing_true[i] = task.bearing
             self.bearing_obs[i] = task.bearing + err
             pos = task.spawns[self.rng.integers(len(task.spawns))]
@@ -233,6 +236,13 @@ class TransitionVecEnv:
         return np.where(step.collided | step.in_hazard, 1.0, h)
 
     # -- stepping -----------------------------------------------------------------------
+    def _in_goal_area(self) -> np.ndarray:
+        """(N,) whether each robot is inside its task's C_g piece: the exit arm the bearing
+        points to, not any arm that reads exit_intersection."""
+        pos = self.sim.pos
+        return np.array([area is None or bool(shapely.contains_xy(area, pos[i, 0], pos[i, 1]))
+                         for i, area in enumerate(self.goal_area)])
+
     def step(self, action: np.ndarray) -> StepResult:
         cfg = self.cfg
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0) * cfg.robot.accel_max
@@ -241,7 +251,7 @@ class TransitionVecEnv:
         gt = step.behaviour
         vel = self.sim.vel
         vmax = cfg.robot.speed_max
-        in_goal = gt == self.goal
+        in_goal = (gt == self.goal) & self._in_goal_area()
         first = in_goal & ~self.reached
         b = np.stack([np.cos(self.bearing_true), np.sin(self.bearing_true)], axis=1)
         align = (vel * b).sum(axis=1) / vmax

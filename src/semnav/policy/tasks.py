@@ -51,6 +51,7 @@ class Task:
     goal: int  # behaviour id C_g
     bearing: float  # rad, world frame, centroid of the C_s piece -> centroid of the C_g piece
     spawns: np.ndarray  # (M, 2) m, clear points labelled C_s when heading along the bearing
+    goal_area: BaseGeometry | None = None  # the C_g piece the bearing points to (one arm of a junction)
 
 
 @dataclass(frozen=True)
@@ -163,7 +164,8 @@ def _pose(world: World, gs: BaseGeometry, gg: BaseGeometry, s: int, g: int, rng:
     probe = np.asarray(near_g.representative_point().coords[0])[None]
     if labeller(probe, np.array([bearing]))[0] != g:
         return None
-    return Task(s, g, bearing, pts[: cfg.spawn_keep])
+    shapely.prepare(gg)
+    return Task(s, g, bearing, pts[: cfg.spawn_keep], gg)
 
 
 def describe(pair: tuple[int, int]) -> str:
