@@ -52,6 +52,13 @@ def test_world_command_writes_geojson_and_figure(tmp_path):
     assert main(["world", "--load", str(geo)]) == 0
 
 
+def test_bench_safety_quick_reports_agreement(capsys):
+    assert main(["bench", "safety", "--json", "--quick"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["max_abs_diff_m_s2"] < 1e-9 and result["filtered_share"] > 0.0
+    assert result["robots"] == 64 and result["beams"] == 36
+
+
 def test_bench_lidar_quick_reports_agreement(capsys):
     assert main(["bench", "lidar", "--json", "--quick"]) == 0
     result = json.loads(capsys.readouterr().out)

@@ -77,3 +77,20 @@ def test_a_box_footprint_extends_to_its_edges():
     scan[0, 0] = 2.5
     accel = safe_accelerations(scan, np.zeros(1), np.array([[1.0, 0.0]]), np.array([[0.0, 0.0]]), SPEC, cfg)
     np.testing.assert_allclose(accel[0, 0], (np.sqrt(2 * cfg.decel * 0.3) - 1.0) / cfg.dt)
+
+
+def test_the_vectorised_filter_equals_the_beam_by_beam_reference():
+    from semnav.nav.bench import reference_safe_acceleration
+
+    rng = np.random.default_rng(3)
+    n = 40
+    scans = rng.uniform(0.2, 6.0, (n, 36))
+    yaw = rng.uniform(-np.pi, np.pi, n)
+    velocity = rng.uniform(-2.0, 2.0, (n, 2))
+    accel = rng.uniform(-2.0, 2.0, (n, 2))
+    for cfg in (CFG, SafetyConfig(box=(1.9, 0.85))):
+        fast = safe_accelerations(scans, yaw, velocity, accel, SPEC, cfg)
+        ref = np.stack([reference_safe_acceleration(scans[k], yaw[k], velocity[k], accel[k], SPEC, cfg)
+                        for k in range(n)])
+        np.testing.assert_allclose(fast, ref, atol=1e-12)
+        assert np.any(fast != accel, axis=1).mean() > 0.5  # most of these commands were filtered
