@@ -188,6 +188,7 @@ class SemanticNavigator:
     def _accelerations(navigators, scans, velocity, yaw, labels, confidence) -> np.ndarray:
         accel = np.zeros((len(navigators), 2))
         asks: dict[int, tuple[object, list[int], list[tuple[int, int, int, float]]]] = {}
+        filtered: dict[tuple[int, int], list[int]] = {}  # driven robots by (safety config, scan layout)
         for k, nav in enumerate(navigators):
             request = nav._advance(labels[k], confidence[k], velocity[k])
             if request is None:
@@ -197,15 +198,11 @@ class SemanticNavigator:
             entry = asks.setdefault(id(policy), (policy, [], []))
             entry[1].append(k)
             entry[2].append(request)
+            if nav.config.safety is not None:
+                filtered.setdefault((id(nav.config.safety), id(nav.spec)), []).append(k)
         for policy, members, requests in asks.values():
             cur, start, goal, bearing = (np.array(col) for col in zip(*requests))
             accel[members] = policy.act(scans[members], velocity[members], yaw[members], cur, start, goal, bearing)
-        filtered: dict[tuple[int, int], list[int]] = {}
-        for members in (m for _, m, _ in asks.values()):
-            for k in members:
-                nav = navigators[k]
-                if nav.config.safety is not None:
-                    filtered.setdefault((id(nav.config.safety), id(nav.spec)), []).append(k)
         for members in filtered.values():
             nav = navigators[members[0]]
             accel[members] = safe_accelerations(scans[members], yaw[members], velocity[members], accel[members],

@@ -163,7 +163,7 @@ class TransitionVecEnv:
         self.obs_dim = obs_dim(cfg.spec)
         n = n_envs
         self.start = np.zeros(n, np.int64)
-        self.goal_area: list = [None] * n  # the posed C_g piece: another piece with its label is not the goal
+        self.goal_area = np.empty(n, dtype=object)  # the posed C_g piece: another piece with its label is not the goal
         self.goal = np.zeros(n, np.int64)
         self.bearing_true = np.zeros(n)
         self.bearing_obs = np.zeros(n)
@@ -239,9 +239,7 @@ class TransitionVecEnv:
     def _in_goal_area(self) -> np.ndarray:
         """(N,) whether each robot is inside its task's C_g piece: the exit arm the bearing
         points to, not any arm that reads exit_intersection."""
-        pos = self.sim.pos
-        return np.array([area is None or bool(shapely.contains_xy(area, pos[i, 0], pos[i, 1]))
-                         for i, area in enumerate(self.goal_area)])
+        return shapely.contains_xy(self.goal_area, self.sim.pos[:, 0], self.sim.pos[:, 1])
 
     def step(self, action: np.ndarray) -> StepResult:
         cfg = self.cfg

@@ -51,7 +51,7 @@ class Task:
     goal: int  # behaviour id C_g
     bearing: float  # rad, world frame, centroid of the C_s piece -> centroid of the C_g piece
     spawns: np.ndarray  # (M, 2) m, clear points labelled C_s when heading along the bearing
-    goal_area: BaseGeometry | None = None  # the C_g piece the bearing points to (one arm of a junction)
+    goal_area: BaseGeometry  # the C_g piece the bearing points to (one arm of a junction)
 
 
 @dataclass(frozen=True)
