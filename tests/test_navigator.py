@@ -229,3 +229,48 @@ def test_a_short_read_of_the_next_landmark_does_not_end_settling():
     assert len(policies["bridge"].calls) == 9
     run(nav, 6)
     assert len(policies["bridge"].calls) == 11  # the third step beyond ends it
+
+
+def _corridor_scan(open_world_deg, yaw, long=15.0, short=3.0):
+    """A 36-beam scan that reads `long` along the given world directions (+-10 deg) and
+    `short` elsewhere: fenced road arms seen from inside."""
+    beams = np.rad2deg(yaw) + np.arange(36) * 10.0
+    scan = np.full(36, short)
+    for d in open_world_deg:
+        scan[np.abs((beams - d + 180.0) % 360.0 - 180.0) <= 10.0 + 1e-9] = long
+    return scan
+
+
+def test_on_a_road_the_policy_follows_the_open_road_nearest_the_bearing_never_back():
+    """Heading west along a fenced road whose next junction lies south-south-east (the
+    bearing joins centroids across a bend): the policy is steered along the road ahead,
+    the open beam nearest the bearing (190 deg), not back east, which is nearer; once the
+    bend opens south it is steered south. Steps that do not start on a road keep the
+    plan's bearing."""
+    south = np.deg2rad(-85.0)
+    plan = Plan([PlanStep("road", "enter_intersection", south),
+                 PlanStep("enter_intersection", "in_intersection", south)])
+    policy = RecordingPolicy()
+    nav = SemanticNavigator(ScriptedClassifier(["road"]), {"intersection": policy},
+                            NavigatorConfig(heading_time=0.1))
+    nav.reset(None, plan, 0.0)
+    west, yaw = np.array([-1.0, 0.0]), np.pi
+    for _ in range(5):
+        nav.step(_corridor_scan([0.0, 180.0], yaw), yaw, west)
+    assert np.isclose(np.angle(np.exp(1j * (policy.calls[-1][3] - np.deg2rad(190.0)))), 0.0)
+    nav.step(_corridor_scan([0.0, 180.0, 270.0], yaw), yaw, west)
+    assert np.isclose(policy.calls[-1][3], -np.pi / 2)
+    nav.step(_corridor_scan([0.0], yaw), yaw, west)  # only the way back is open
+    assert np.isclose(policy.calls[-1][3], south)
+
+    off = SemanticNavigator(ScriptedClassifier(["road"]), {"intersection": policy},
+                            NavigatorConfig(heading_time=0.1, steer_range=None))
+    off.reset(None, plan, 0.0)
+    for _ in range(5):
+        off.step(_corridor_scan([0.0, 180.0], yaw), yaw, west)
+    assert np.isclose(policy.calls[-1][3], south)
+
+    nav, policies = navigator(["approach_bridge"], NavigatorConfig(heading_time=0.1))
+    for _ in range(5):
+        nav.step(_corridor_scan([0.0, 180.0], yaw), yaw, west)
+    assert np.isclose(policies["bridge"].calls[-1][3], CROSS.steps[0].bearing)

@@ -69,6 +69,9 @@ class NavigatorConfig:
     heading_gated: tuple[str, ...] = ("approach_bridge", "enter_intersection", "in_intersection")
     heading_time: float = 1.0  # s, time constant of the travel-direction average
     safety: SafetyConfig | None = SafetyConfig()  # LiDAR braking filter on the policy's command (None: off)
+    steer_range: float | None = 12.0  # m; on road steps, beams at least this long are open road (None: off)
+    steer_turn: float = np.deg2rad(100.0)  # rad; open beams further than this from the travel direction
+    #                        are the way back, never taken
 
 
 @dataclass
@@ -194,6 +197,7 @@ class SemanticNavigator:
             if request is None:
                 accel[k] = -nav.config.stop_gain * velocity[k]
                 continue
+            request = request[:3] + (nav._steered(request[3], scans[k], yaw[k]),)
             policy = nav._policy(nav._state.policy)
             entry = asks.setdefault(id(policy), (policy, [], []))
             entry[1].append(k)
@@ -301,6 +305,26 @@ class SemanticNavigator:
             return False  # no direction of travel yet: the start of a mission, or held up
         heading = np.arctan2(self._c.travel[1], self._c.travel[0])
         return abs(np.angle(np.exp(1j * (heading - step.bearing)))) <= cfg.heading_tolerance
+
+    def _steered(self, bearing: float, scan: np.ndarray, yaw: float) -> float:
+        """The bearing handed to the policy. On a road step it is the open beam (one that
+        reads at least `steer_range`) closest to the plan's bearing, among those within
+        `steer_turn` of the direction of travel: the road leads to the next landmark, and
+        centroid bearings can point across it (a road that bends on the way) or back along
+        it, where the policy alone turned round. No open beam, no travel yet, or any other
+        step: the plan's bearing."""
+        cfg, step = self.config, self.plan.steps[min(self._subgoal, len(self.plan.steps) - 1)]
+        speed = float(np.linalg.norm(self._c.travel))
+        if cfg.steer_range is None or step.start != "road" or speed < cfg.stuck_speed:
+            return bearing
+        heading = np.arctan2(self._c.travel[1], self._c.travel[0])
+        beams = yaw + self.spec.angles
+        ahead = np.abs(np.angle(np.exp(1j * (beams - heading)))) <= cfg.steer_turn
+        open_road = ahead & (self.spec.sanitize(scan) >= cfg.steer_range)
+        if not open_road.any():
+            return bearing
+        candidates = beams[open_road]
+        return float(np.angle(np.exp(1j * candidates[np.argmax(np.cos(candidates - bearing))])))
 
     def _landmark(self, start: str, goal: str) -> str:
         return LANDMARK_OF[goal] or LANDMARK_OF[start] or self.config.fallback_landmark
