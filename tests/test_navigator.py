@@ -264,7 +264,7 @@ def test_on_a_road_the_policy_follows_the_open_road_nearest_the_bearing_never_ba
     assert np.isclose(policy.calls[-1][3], south)
 
     off = SemanticNavigator(ScriptedClassifier(["road"]), {"intersection": policy},
-                            NavigatorConfig(heading_time=0.1, steer_range=None))
+                            NavigatorConfig(heading_time=0.1, steer=False))
     off.reset(None, plan, 0.0)
     for _ in range(5):
         off.step(_corridor_scan([0.0, 180.0], yaw), yaw, west)
@@ -274,3 +274,42 @@ def test_on_a_road_the_policy_follows_the_open_road_nearest_the_bearing_never_ba
     for _ in range(5):
         nav.step(_corridor_scan([0.0, 180.0], yaw), yaw, west)
     assert np.isclose(policies["bridge"].calls[-1][3], CROSS.steps[0].bearing)
+
+
+def test_a_crossing_that_never_showed_three_arms_was_a_bend_and_is_undone():
+    """A road bend read as enter / in / exit intersection shows two open directions
+    throughout (the legs); the plan cursor goes back to the step that enters the junction.
+    The same readings at a T junction, whose core shows three arms, complete the crossing."""
+    plan = Plan([PlanStep("road", "enter_intersection", 0.0), PlanStep("enter_intersection", "in_intersection", 0.0),
+                 PlanStep("in_intersection", "exit_intersection", 0.0), PlanStep("exit_intersection", "road", 0.0)])
+    crossing = ["road"] * 3 + ["enter_intersection"] * 3 + ["in_intersection"] * 3 + ["exit_intersection"] * 3
+    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, heading_tolerance=None, steer=False)
+
+    def cross(open_world_deg):
+        nav = SemanticNavigator(ScriptedClassifier(crossing + ["road"]), {"intersection": RecordingPolicy()}, cfg)
+        nav.reset(None, plan, 0.0)
+        scan = _corridor_scan(open_world_deg, 0.0, long=15.0)
+        return [nav.step(scan, 0.0, np.array([1.0, 0.0]))[1].subgoal for _ in crossing]
+
+    bend = cross([180.0, 90.0])
+    assert max(bend) == 2 and bend[-1] == 0
+    junction = cross([180.0, 90.0, 0.0])
+    assert junction[-1] == 3
+    off = SemanticNavigator(ScriptedClassifier(crossing), {"intersection": RecordingPolicy()},
+                            NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2,
+                                            heading_tolerance=None, steer=False, junction_arms=0))
+    off.reset(None, plan, 0.0)
+    assert [off.step(_corridor_scan([180.0, 90.0], 0.0), 0.0, np.array([1.0, 0.0]))[1].subgoal
+            for _ in crossing][-1] == 3
+
+
+def test_open_directions_counts_circular_runs_of_at_least_two_beams():
+    from semnav.nav.navigator import open_directions
+
+    def mask(text):
+        return np.array([c == "#" for c in text])
+
+    assert open_directions(mask(".##.....###.....####.")) == 3
+    assert open_directions(mask("#.....###.....###..#")) == 3  # the last beam joins the first
+    assert open_directions(mask(".##.....#.....##.")) == 2  # a one-beam glimpse is no arm
+    assert open_directions(mask("#" * 36)) == 1 and open_directions(mask("." * 36)) == 0

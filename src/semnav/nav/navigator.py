@@ -69,9 +69,14 @@ class NavigatorConfig:
     heading_gated: tuple[str, ...] = ("approach_bridge", "enter_intersection", "in_intersection")
     heading_time: float = 1.0  # s, time constant of the travel-direction average
     safety: SafetyConfig | None = SafetyConfig()  # LiDAR braking filter on the policy's command (None: off)
-    steer_range: float | None = 12.0  # m; on road steps, beams at least this long are open road (None: off)
+    open_range: float = 12.0  # m; on road steps, a beam at least this long sees open road
+    steer: bool = True  # on road steps, hand the policy the open road nearest the bearing
     steer_turn: float = np.deg2rad(100.0)  # rad; open beams further than this from the travel direction
     #                        are the way back, never taken
+    junction_arms: int = 3  # open directions a junction shows while crossing it; a crossing that
+    #                        showed fewer was a road bend read as one, and is undone (0: off)
+    arm_range: float | None = None  # m; a beam this long looks down an arm (None: no return at all,
+    #                        within 1% of the scan's range_max; a bend's end wall, metres off, is not an arm)
 
 
 @dataclass
@@ -100,6 +105,7 @@ class _Counters:
     slow_since: float | None = None
     travel: np.ndarray = field(default_factory=lambda: np.zeros(2))  # m/s, averaged velocity
     lost_since: float | None = None
+    arms: int = 0  # most open directions seen while crossing an intersection core
     history: list[tuple[float, str, int]] = field(default_factory=list)  # (t, smoothed, subgoal) on changes
 
 
@@ -193,7 +199,7 @@ class SemanticNavigator:
         asks: dict[int, tuple[object, list[int], list[tuple[int, int, int, float]]]] = {}
         filtered: dict[tuple[int, int], list[int]] = {}  # driven robots by (safety config, scan layout)
         for k, nav in enumerate(navigators):
-            request = nav._advance(labels[k], confidence[k], velocity[k])
+            request = nav._advance(labels[k], confidence[k], velocity[k], scans[k])
             if request is None:
                 accel[k] = -nav.config.stop_gain * velocity[k]
                 continue
@@ -213,7 +219,8 @@ class SemanticNavigator:
                                                 nav.spec, nav.config.safety)
         return accel
 
-    def _advance(self, label: str, confidence: float, velocity: np.ndarray) -> tuple[int, int, int, float] | None:
+    def _advance(self, label: str, confidence: float, velocity: np.ndarray,
+                 scan: np.ndarray) -> tuple[int, int, int, float] | None:
         """Update the plan cursor and watchdogs with this step's classification; returns the
         policy's (C_t, C_s, C_g, bearing) ids, or None when the navigator should brake."""
         if self.plan is None:
@@ -233,12 +240,19 @@ class SemanticNavigator:
                 self._c.reaching, self._c.in_goal = reached, int(reached is not None)
             dwelt = self._t - self._c.advanced_at >= cfg.min_dwell or self._subgoal == 0
             self._c.travel += min(1.0, self.dt / cfg.heading_time) * (velocity - self._c.travel)
+            if steps[self._subgoal].goal in _CROSSING:
+                reach = 0.99 * self.spec.range_max if cfg.arm_range is None else cfg.arm_range
+                arms = open_directions(self.spec.sanitize(scan) >= reach)
+                self._c.arms = max(self._c.arms, arms)
             if reached is not None and self._c.in_goal >= cfg.confirm_steps and dwelt \
                     and self._heading_agrees(steps[reached]):
-                self._subgoal = reached + 1
+                back = self._bend_undone(reached)
+                self._subgoal = reached + 1 if back is None else back
                 self._c.advanced_at = self._t
                 self._c.reaching, self._c.in_goal = None, 0
                 self._c.lost_since = None
+                if self._subgoal >= len(steps) or steps[self._subgoal].goal not in _CROSSING:
+                    self._c.arms = 0
 
         step_index = min(self._subgoal, len(steps) - 1)
         active = steps[step_index]
@@ -294,6 +308,17 @@ class SemanticNavigator:
                 return k
         return None
 
+    def _bend_undone(self, reached: int) -> int | None:
+        """The plan step to go back to when the crossing just completed (`reached` leaves an
+        intersection core) never showed `junction_arms` open directions: a road bend, whose
+        two legs the classifier can read as an intersection's arms. The cursor returns to
+        the step that enters the intersection, and the robot drives on along the road."""
+        steps, cfg = self.plan.steps, self.config
+        if not cfg.junction_arms or steps[reached].goal != "exit_intersection" or self._c.arms >= cfg.junction_arms:
+            return None
+        entries = [k for k in range(reached + 1) if steps[k].goal == "enter_intersection"]
+        return entries[-1] if entries else None
+
     def _heading_agrees(self, step) -> bool:
         """False when `step` enters a gated behaviour while the robot travels away from its
         bearing (a road L-bend read as an intersection arm, or the way back to a bridge), or
@@ -315,12 +340,12 @@ class SemanticNavigator:
         step: the plan's bearing."""
         cfg, step = self.config, self.plan.steps[min(self._subgoal, len(self.plan.steps) - 1)]
         speed = float(np.linalg.norm(self._c.travel))
-        if cfg.steer_range is None or step.start != "road" or speed < cfg.stuck_speed:
+        if not cfg.steer or step.start != "road" or speed < cfg.stuck_speed:
             return bearing
         heading = np.arctan2(self._c.travel[1], self._c.travel[0])
         beams = yaw + self.spec.angles
         ahead = np.abs(np.angle(np.exp(1j * (beams - heading)))) <= cfg.steer_turn
-        open_road = ahead & (self.spec.sanitize(scan) >= cfg.steer_range)
+        open_road = ahead & (self.spec.sanitize(scan) >= cfg.open_range)
         if not open_road.any():
             return bearing
         candidates = beams[open_road]
@@ -349,6 +374,25 @@ class SemanticNavigator:
             if t - c.lost_since >= cfg.lost_time:
                 self._status, self._reason = Status.FAILED, (
                     f"lost: {current} for {cfg.lost_time:.0f} s while going {active.start} -> {active.goal}")
+
+
+_CROSSING = ("in_intersection", "exit_intersection")  # step goals while a robot crosses a core
+
+
+def open_directions(open_beams: np.ndarray, min_beams: int = 2) -> int:
+    """How many separate directions a scan sees open: the circular runs of at least
+    `min_beams` True in a (n_beams,) mask of long returns (a single beam is a glimpse
+    through a gap in a fence). Inside a fenced road 2 (ahead and behind), at a T junction
+    3, at a crossroads 4; also 2 at a road's bend."""
+    open_beams = np.asarray(open_beams, dtype=bool)
+    if open_beams.all():
+        return 1
+    starts = np.flatnonzero(open_beams & ~np.roll(open_beams, 1))
+    if len(starts) == 0:
+        return 0
+    closed = np.flatnonzero(~open_beams)
+    ends = closed[np.searchsorted(closed, starts) % len(closed)]  # first closed beam after each start
+    return int(np.sum((ends - starts) % len(open_beams) >= min_beams))
 
 
 @lru_cache(maxsize=1)
