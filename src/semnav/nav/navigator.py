@@ -11,11 +11,15 @@ acceleration and its state:
    sooner than `min_dwell` after the previous advance, and, for the entries of a bridge
    or an intersection (`heading_gated`), only while the robot travels within
    `heading_tolerance` of the step's bearing: the plan's one metric hint rules out a
-   road bend read as a junction arm, or the way back read as the next landmark;
+   road bend read as a junction arm, or the way back read as the next landmark. A
+   crossing whose core never showed `junction_arms` open directions in the scan was a
+   road bend read as a junction, and the cursor goes back to the junction's entry;
 3. the policy of the active pair's landmark (the goal's, else the start's) is asked for an
    acceleration from (scan, velocity, yaw, C_t, C_s, C_g, bearing), and a LiDAR
    braking filter (`semnav.nav.safety`) caps it so that the robot can always stop
-   short of what the scan shows;
+   short of what the scan shows. On road steps the bearing handed over is the open road
+   ahead nearest the plan's bearing (`steer`): centroid bearings can point across a road
+   that bends on its way to the next landmark;
 4. once the plan's final behaviour is confirmed, it drives on for up to `settle_time`
    (longer into road or open space, whose edges the classifier names a few metres early)
    unless it sees the next region already, then brakes to a stop and reports done;
@@ -56,7 +60,7 @@ class NavigatorConfig:
     skip_ahead: int = 2  # later plan steps whose goal also counts (a missed short region) ...
     skippable: tuple[str, ...] = ("road",)  # ... when the regions skipped are these
     settle_time: float = 4.0  # s the last policy keeps driving after the final behaviour is confirmed ...
-    settle_time_open: float = 5.0  # s ... when that behaviour is road or open space (large, fuzzy edges)
+    settle_time_open: float = 4.0  # s ... when that behaviour is road or open space (large, fuzzy edges)
     settle_exit_steps: int = 8  # smoothed steps in a region beyond the final one that end settling
     stop_gain: float = 2.0  # 1/s, braking a = -stop_gain * v once settled in the final behaviour
     done_speed: float = 0.05  # m/s below which a braking robot has stopped
