@@ -313,3 +313,41 @@ def test_open_directions_counts_circular_runs_of_at_least_two_beams():
     assert open_directions(mask("#.....###.....###..#")) == 3  # the last beam joins the first
     assert open_directions(mask(".##.....#.....##.")) == 2  # a one-beam glimpse is no arm
     assert open_directions(mask("#" * 36)) == 1 and open_directions(mask("." * 36)) == 0
+
+
+@pytest.mark.parametrize("wall_y", [3.0, -3.0])
+@pytest.mark.parametrize("yaw_deg", [0.0, 20.0, -20.0])
+def test_past_facade_middle_on_a_known_wall(wall_y, yaw_deg):
+    """A 10 m wall 3 m to the side: not past its middle before x = 5, past it from 5.5 m
+    whatever the robot's heading or side, and not any more within 3 m of the wall's end
+    (the end of a facade is no place to stop). No wall, no middle."""
+    from semnav.nav.navigator import past_facade_middle
+    from semnav.sensors.raycast import reference_scan
+    from semnav.sensors.scan import ScanSpec
+
+    spec, wall = ScanSpec(), np.array([[0.0, wall_y, 10.0, wall_y]])
+    xs = np.array([1.0, 3.0, 4.5, 5.5, 6.0, 8.0, 9.0])
+    scans = reference_scan(wall, np.column_stack([xs, np.zeros_like(xs)]), np.full(len(xs), np.deg2rad(yaw_deg)), spec)
+    assert [past_facade_middle(s, spec) for s in scans] == [False, False, False, True, True, False, False]
+    assert not past_facade_middle(np.full(36, spec.range_max), spec)
+
+
+def test_settling_along_a_final_facade_ends_at_its_middle():
+    """The final along_building is confirmed at a facade's start; with 9 s of settling the
+    robot is stopped once the scan shows it level with the wall's middle, not 9 s later."""
+    from semnav.sensors.raycast import reference_scan
+    from semnav.sensors.scan import ScanSpec
+
+    plan = Plan([PlanStep("around_building", "along_building", 0.0)])
+    wall = np.array([[0.0, 3.0, 10.0, 3.0]])
+    xs = np.arange(0.5, 9.0, 0.5)
+    scans = reference_scan(wall, np.column_stack([xs, np.zeros_like(xs)]), np.zeros(len(xs)), ScanSpec())
+    for middle, driven in ((True, 10), (False, len(xs))):
+        policy = RecordingPolicy()
+        nav = SemanticNavigator(ScriptedClassifier(["along_building"]), {"building": policy},
+                                NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time=9.0,
+                                                facade_middle=middle, steer=False))
+        nav.reset(None, plan, 0.0)
+        for scan in scans:
+            nav.step(scan, 0.0, np.array([2.0, 0.0]))
+        assert len(policy.calls) == driven  # x = 0.5 .. 5.0 driven, stopped from x = 5.5

@@ -21,8 +21,9 @@ acceleration and its state:
    ahead nearest the plan's bearing (`steer`): centroid bearings can point across a road
    that bends on its way to the next landmark;
 4. once the plan's final behaviour is confirmed, it drives on for up to `settle_time`
-   (longer into road or open space, whose edges the classifier names a few metres early)
-   unless it sees the next region already, then brakes to a stop and reports done;
+   (`settle_time_open` into road or open space, whose edges the classifier names a few
+   metres early) unless it sees the next region already or, along a final facade, the
+   scan shows it level with the wall's middle; then it brakes to a stop and reports done;
    it reports failed when stuck (no progress for `stuck_time`) or lost (in a behaviour
    that is neither C_s, C_g nor adjacent to them for `lost_time`).
 
@@ -62,6 +63,8 @@ class NavigatorConfig:
     settle_time: float = 4.0  # s the last policy keeps driving after the final behaviour is confirmed ...
     settle_time_open: float = 4.0  # s ... when that behaviour is road or open space (large, fuzzy edges)
     settle_exit_steps: int = 8  # smoothed steps in a region beyond the final one that end settling
+    facade_middle: bool = True  # along a final facade, settling also ends level with the middle of
+    #                        the wall the scan shows beside the robot (short facades end in a corner)
     stop_gain: float = 2.0  # 1/s, braking a = -stop_gain * v once settled in the final behaviour
     done_speed: float = 0.05  # m/s below which a braking robot has stopped
     stuck_speed: float = 0.15  # m/s; slower than this for stuck_time is no progress
@@ -272,7 +275,9 @@ class SemanticNavigator:
                    and LANDMARK_OF[current] != LANDMARK_OF[final.start])
         self._c.beyond = self._c.beyond + 1 if follows else 0
         settling = (self._subgoal >= len(steps) and self._t - self._c.advanced_at < settle_time
-                    and self._c.beyond < cfg.settle_exit_steps and not self._c.settled)
+                    and self._c.beyond < cfg.settle_exit_steps and not self._c.settled
+                    and not (cfg.facade_middle and final.goal == "along_building"
+                             and past_facade_middle(scan, self.spec)))
         self._c.settled |= self._subgoal >= len(steps) and not settling
         if self._subgoal >= len(steps) and not settling:
             if speed < cfg.done_speed and self._status is Status.RUNNING:
@@ -397,6 +402,33 @@ def open_directions(open_beams: np.ndarray, min_beams: int = 2) -> int:
     closed = np.flatnonzero(~open_beams)
     ends = closed[np.searchsorted(closed, starts) % len(closed)]  # first closed beam after each start
     return int(np.sum((ends - starts) % len(open_beams) >= min_beams))
+
+
+def past_facade_middle(scan: np.ndarray, spec: ScanSpec, max_offset: float = 6.0, band: float = 0.75,
+                       min_extent: float = 4.0, min_ahead: float = 3.0) -> bool:
+    """True when the robot is level with or past the middle of the wall beside it. The
+    nearest return within 60 deg of either side (and `max_offset`) is the foot of the
+    perpendicular to a straight wall, whatever the robot's heading; the returns within
+    `band` of the line through it, perpendicular to that beam, are the wall. Past the
+    middle: they reach no further ahead along it than behind. False when no wall at
+    least `min_extent` long is beside the robot (a corner's point is none), and when the
+    wall ends less than `min_ahead` ahead: a robot that close to a corner is at the end
+    of a facade (the plan's cursor ran ahead on a flicker), not at the middle of one."""
+    ranges = spec.sanitize(scan)
+    angles = np.angle(np.exp(1j * spec.angles))
+    hit = ranges < 0.99 * spec.range_max
+    side = hit & (np.abs(np.abs(angles) - np.pi / 2) <= np.deg2rad(60.0)) & (ranges <= max_offset)
+    if not side.any():
+        return False
+    foot = int(np.flatnonzero(side)[np.argmin(ranges[side])])
+    normal = np.array([np.cos(angles[foot]), np.sin(angles[foot])])
+    along = np.array([normal[1], -normal[0]]) * np.sign(normal[1])  # the wall's direction, forward-pointing
+    points = ranges[:, None] * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    wall = hit & (np.abs(points @ normal - ranges[foot]) <= band)
+    s = points[wall] @ along
+    if s.max() - s.min() < min_extent or s.max() < min_ahead:
+        return False  # no wall, or one that ends beside the robot: not where to stop
+    return float(s.max()) <= float(-s.min())
 
 
 @lru_cache(maxsize=1)
