@@ -56,7 +56,7 @@ class NavigatorConfig:
     smoothing: str = "mode"  # temporal smoothing of labels: "mode" or "hysteresis"
     smoothing_window: int = 5  # steps (0.5 s at 10 Hz)
     confirm_steps: int = 3  # smoothed steps in C_g before the subgoal counts as reached
-    min_dwell: float = 1.5  # s after a subgoal is confirmed before the next can be: every region
+    min_dwell: float = 2.5  # s after a subgoal is confirmed before the next can be: every region
     #                        is metres across, so faster sequences are flicker at a border
     skip_ahead: int = 2  # later plan steps whose goal also counts (a missed short region) ...
     skippable: tuple[str, ...] = ("road",)  # ... when the regions skipped are these
