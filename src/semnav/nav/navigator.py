@@ -80,8 +80,8 @@ class NavigatorConfig:
     steer: bool = True  # on road steps, hand the policy the open road nearest the bearing
     steer_turn: float = np.deg2rad(100.0)  # rad; open beams further than this from the travel direction
     #                        are the way back, never taken
-    junction_arms: int = 3  # open directions a junction shows while crossing it; a crossing that
-    #                        showed fewer was a road bend read as one, and is undone (0: off)
+    junction_arms: int = 3  # open directions a junction's core shows (counted while the robot reads
+    #                        in_intersection); a crossing that showed fewer was a road bend, undone (0: off)
     arm_range: float | None = None  # m; a beam this long looks down an arm (None: no return at all,
     #                        within 1% of the scan's range_max; a bend's end wall, metres off, is not an arm)
 
@@ -112,7 +112,7 @@ class _Counters:
     slow_since: float | None = None
     travel: np.ndarray = field(default_factory=lambda: np.zeros(2))  # m/s, averaged velocity
     lost_since: float | None = None
-    arms: int = 0  # most open directions seen while crossing an intersection core
+    arms: int = 0  # most open directions seen while reading in_intersection during a crossing
     history: list[tuple[float, str, int]] = field(default_factory=list)  # (t, smoothed, subgoal) on changes
 
 
@@ -247,7 +247,7 @@ class SemanticNavigator:
                 self._c.reaching, self._c.in_goal = reached, int(reached is not None)
             dwelt = self._t - self._c.advanced_at >= cfg.min_dwell or self._subgoal == 0
             self._c.travel += min(1.0, self.dt / cfg.heading_time) * (velocity - self._c.travel)
-            if steps[self._subgoal].goal in _CROSSING:
+            if steps[self._subgoal].goal in _CROSSING and current == "in_intersection":
                 reach = 0.99 * self.spec.range_max if cfg.arm_range is None else cfg.arm_range
                 arms = open_directions(self.spec.sanitize(scan) >= reach)
                 self._c.arms = max(self._c.arms, arms)
