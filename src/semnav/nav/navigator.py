@@ -206,11 +206,10 @@ class SemanticNavigator:
         asks: dict[int, tuple[object, list[int], list[tuple[int, int, int, float]]]] = {}
         filtered: dict[tuple[int, int], list[int]] = {}  # driven robots by (safety config, scan layout)
         for k, nav in enumerate(navigators):
-            request = nav._advance(labels[k], confidence[k], velocity[k], scans[k])
+            request = nav._advance(labels[k], confidence[k], velocity[k], nav.spec.sanitize(scans[k]), yaw[k])
             if request is None:
                 accel[k] = -nav.config.stop_gain * velocity[k]
                 continue
-            request = request[:3] + (nav._steered(request[3], scans[k], yaw[k]),)
             policy = nav._policy(nav._state.policy)
             entry = asks.setdefault(id(policy), (policy, [], []))
             entry[1].append(k)
@@ -226,10 +225,11 @@ class SemanticNavigator:
                                                 nav.spec, nav.config.safety)
         return accel
 
-    def _advance(self, label: str, confidence: float, velocity: np.ndarray,
-                 scan: np.ndarray) -> tuple[int, int, int, float] | None:
-        """Update the plan cursor and watchdogs with this step's classification; returns the
-        policy's (C_t, C_s, C_g, bearing) ids, or None when the navigator should brake."""
+    def _advance(self, label: str, confidence: float, velocity: np.ndarray, ranges: np.ndarray,
+                 yaw: float) -> tuple[int, int, int, float] | None:
+        """Update the plan cursor and watchdogs with this step's classification and sanitised
+        `ranges`; returns the policy's (C_t, C_s, C_g ids, bearing), or None when the
+        navigator should brake."""
         if self.plan is None:
             raise RuntimeError("call reset(plan) before step()")
         cfg = self.config
@@ -249,7 +249,7 @@ class SemanticNavigator:
             self._c.travel += min(1.0, self.dt / cfg.heading_time) * (velocity - self._c.travel)
             if steps[self._subgoal].goal in _CROSSING and current == "in_intersection":
                 reach = 0.99 * self.spec.range_max if cfg.arm_range is None else cfg.arm_range
-                arms = open_directions(self.spec.sanitize(scan) >= reach)
+                arms = open_directions(ranges >= reach)
                 self._c.arms = max(self._c.arms, arms)
             if reached is not None and self._c.in_goal >= cfg.confirm_steps and dwelt \
                     and self._heading_agrees(steps[reached]):
@@ -277,7 +277,7 @@ class SemanticNavigator:
         settling = (self._subgoal >= len(steps) and self._t - self._c.advanced_at < settle_time
                     and self._c.beyond < cfg.settle_exit_steps and not self._c.settled
                     and not (cfg.facade_middle and final.goal == "along_building"
-                             and past_facade_middle(scan, self.spec)))
+                             and past_facade_middle(ranges, self.spec)))
         self._c.settled |= self._subgoal >= len(steps) and not settling
         if self._subgoal >= len(steps) and not settling:
             if speed < cfg.done_speed and self._status is Status.RUNNING:
@@ -285,7 +285,7 @@ class SemanticNavigator:
         elif self._status is Status.RUNNING:
             policy_name = self._landmark(active.start, active.goal)
             request = (BEHAVIOUR_ID[current], BEHAVIOUR_ID[active.start], BEHAVIOUR_ID[active.goal],
-                       float(active.bearing))
+                       self._steered(active, ranges, yaw))
             if not settling:
                 self._watchdogs(current, active, speed)
 
@@ -338,27 +338,25 @@ class SemanticNavigator:
         if float(np.linalg.norm(self._c.travel)) < cfg.stuck_speed:
             return False  # no direction of travel yet: the start of a mission, or held up
         heading = np.arctan2(self._c.travel[1], self._c.travel[0])
-        return abs(np.angle(np.exp(1j * (heading - step.bearing)))) <= cfg.heading_tolerance
+        return abs(_wrap(heading - step.bearing)) <= cfg.heading_tolerance
 
-    def _steered(self, bearing: float, scan: np.ndarray, yaw: float) -> float:
-        """The bearing handed to the policy. On a road step it is the open beam (one that
-        reads at least `steer_range`) closest to the plan's bearing, among those within
-        `steer_turn` of the direction of travel: the road leads to the next landmark, and
-        centroid bearings can point across it (a road that bends on the way) or back along
-        it, where the policy alone turned round. No open beam, no travel yet, or any other
-        step: the plan's bearing."""
-        cfg, step = self.config, self.plan.steps[min(self._subgoal, len(self.plan.steps) - 1)]
-        speed = float(np.linalg.norm(self._c.travel))
-        if not cfg.steer or step.start != "road" or speed < cfg.stuck_speed:
+    def _steered(self, step, ranges: np.ndarray, yaw: float) -> float:
+        """The bearing handed to the policy for `step`. On a road step it is the open beam
+        (one that reads at least `open_range`) closest to the plan's bearing, among those
+        within `steer_turn` of the direction of travel: the road leads to the next landmark,
+        and centroid bearings can point across it (a road that bends on the way) or back
+        along it, where the policy alone turned round. No open beam, no travel yet, or any
+        other step: the plan's bearing."""
+        cfg, bearing = self.config, float(step.bearing)
+        if not cfg.steer or step.start != "road" or float(np.linalg.norm(self._c.travel)) < cfg.stuck_speed:
             return bearing
         heading = np.arctan2(self._c.travel[1], self._c.travel[0])
         beams = yaw + self.spec.angles
-        ahead = np.abs(np.angle(np.exp(1j * (beams - heading)))) <= cfg.steer_turn
-        open_road = ahead & (self.spec.sanitize(scan) >= cfg.open_range)
+        open_road = (np.abs(_wrap(beams - heading)) <= cfg.steer_turn) & (ranges >= cfg.open_range)
         if not open_road.any():
             return bearing
         candidates = beams[open_road]
-        return float(np.angle(np.exp(1j * candidates[np.argmax(np.cos(candidates - bearing))])))
+        return float(_wrap(candidates[np.argmax(np.cos(candidates - bearing))]))
 
     def _landmark(self, start: str, goal: str) -> str:
         return LANDMARK_OF[goal] or LANDMARK_OF[start] or self.config.fallback_landmark
@@ -388,6 +386,11 @@ class SemanticNavigator:
 _CROSSING = ("in_intersection", "exit_intersection")  # step goals while a robot crosses a core
 
 
+def _wrap(angle):
+    """Angles (rad) wrapped into (-pi, pi]."""
+    return np.angle(np.exp(1j * np.asarray(angle)))
+
+
 def open_directions(open_beams: np.ndarray, min_beams: int = 2) -> int:
     """How many separate directions a scan sees open: the circular runs of at least
     `min_beams` True in a (n_beams,) mask of long returns (a single beam is a glimpse
@@ -415,7 +418,7 @@ def past_facade_middle(scan: np.ndarray, spec: ScanSpec, max_offset: float = 6.0
     wall ends less than `min_ahead` ahead: a robot that close to a corner is at the end
     of a facade (the plan's cursor ran ahead on a flicker), not at the middle of one."""
     ranges = spec.sanitize(scan)
-    angles = np.angle(np.exp(1j * spec.angles))
+    angles = _wrap(spec.angles)
     hit = ranges < 0.99 * spec.range_max
     side = hit & (np.abs(np.abs(angles) - np.pi / 2) <= np.deg2rad(60.0)) & (ranges <= max_offset)
     if not side.any():
