@@ -11,14 +11,15 @@ from shapely.geometry import Point
 
 from semnav.errors import ConfigError, SemnavError, WorldFileError
 from semnav.maps.costmap import astar, path_cost, reference_astar
-from semnav.maps.missions import sample_missions
+from semnav.maps.missions import MissionConfig, _drive_clear, sample_missions
 from semnav.maps.overhead import OverheadMap, load_map, map_from_geojson, map_to_geojson, save_map
 from semnav.maps.plan import (BEARING_RADIUS, Plan, PlanError, PlanStep, load_plan, plan_from_dict, save_plan,
                               transition_bearing)
-from semnav.maps.planner import find_route, gates, metric_path, plan_route
+from semnav.maps.planner import find_route, gates, is_mouth, metric_path, plan_route
 from semnav.sim.labeller import GroundTruthLabeller
 from semnav.vocabulary import BEHAVIOUR_ID, TRANSITIONS
 from semnav.world.towns import make_town
+from worlds import straight_bridge
 
 
 @pytest.fixture(scope="module")
@@ -233,3 +234,31 @@ def test_transition_bearing_is_the_centroid_bearing_for_small_segments_and_point
     field = box(-60, -60, 60, 60).difference(building.buffer(10))
     assert np.allclose(ring.centroid.coords[0], field.centroid.coords[0], atol=1e-6)
     assert transition_bearing(field, ring, np.array([0.0, -20.0])) == pytest.approx(np.pi / 2, abs=1e-6)
+
+
+def test_a_start_needs_a_clear_straight_drive_to_a_mouth_gate():
+    """The start sampler's drive check agrees with the exact clearance of the driven line
+    (shapely distance to railings, fences and water) beside a deck's end, and rejects a
+    start tucked beside a railing's end."""
+    bridge_world = straight_bridge()
+    bridge_map = OverheadMap.from_world(bridge_world)
+    end = next(s.id for s in bridge_map.segments if s.kind == "bridge_end" and s.label_point[0] < 0)
+    deck = next(s.id for s in bridge_map.segments if s.kind == "bridge_deck")
+    assert is_mouth(bridge_map, end, deck)
+    gate = gates(bridge_map, [end, deck])[0]
+    np.testing.assert_allclose(gate, [-15.0, 0.0], atol=1e-6)
+    cfg = MissionConfig()
+    blocked = shapely.union_all([o.geometry for o in bridge_world.obstacles] + [h.geometry for h in bridge_world.hazards])
+    assert _drive_clear(bridge_world, np.array([-20.0, 0.0]), gate, cfg)
+    assert not _drive_clear(bridge_world, np.array([-15.5, 3.3]), gate, cfg)  # passes the railing's end 0.39 m off
+    checked = 0
+    for x in np.arange(-29.0, -16.0, 1.0):
+        for y in np.arange(-3.25, 3.5, 0.5):
+            start = np.array([x, y])
+            heading = (gate - start) / np.linalg.norm(gate - start)
+            driven = shapely.LineString([start, gate - cfg.start_clearance * heading])
+            clearance = blocked.distance(driven)
+            if abs(clearance - cfg.drive_clearance) > 0.05:
+                assert _drive_clear(bridge_world, start, gate, cfg) == (clearance >= cfg.drive_clearance)
+                checked += 1
+    assert checked > 100

@@ -9,10 +9,10 @@ Short missions cover one landmark, as the paper's tasks do:
 
 Long missions chain two or three landmarks, each joined to the next by the planner's
 cheapest route that passes no other landmark (the next one is drawn among the three with
-the shortest such link). The start is a point of
-the route's first segment with room around it, facing the first gate, where the
-ground-truth labeller gives the plan's first behaviour; the goal is the final segment's
-label point.
+the shortest such link). The start is a point of the route's first segment with room
+around it, facing the first gate and, where that gate is a mouth (a deck's end, a
+junction's arm), with a clear straight drive to it, where the ground-truth labeller gives
+the plan's first behaviour; the goal is the final segment's label point.
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 from semnav.errors import ConfigError
 from semnav.maps.overhead import OverheadMap
 from semnav.maps.plan import Plan, PlanError
-from semnav.maps.planner import find_route, gates
+from semnav.maps.planner import find_route, gates, is_mouth
 from semnav.sim.labeller import GroundTruthLabeller
 from semnav.vocabulary import BEHAVIOUR_ID
 from semnav.world.model import World
@@ -38,6 +38,10 @@ class MissionConfig:
     """How missions are drawn and how long they may take."""
 
     start_clearance: float = 1.0  # m of free ground around the start point
+    drive_clearance: float = 0.5  # m of free ground either side of the straight drive from the start
+    #                                to a first gate that is a mouth: the robot's 0.3 m radius and the
+    #                                policies' 0.2 m safety margin (the edge of their safe set)
+    path_step: float = 0.25  # m between the checked points of that drive
     min_start_gap: float = 3.0  # m from the start to the first gate
     nominal_speed: float = 0.7  # m/s; time limit = slack + route length / nominal_speed
     time_slack: float = 30.0  # s
@@ -139,6 +143,8 @@ def _sample_start(world: World, omap: OverheadMap, route: list[int], behaviour: 
     if len(pts) == 0:
         return None
     pts = pts[world.clearance_ok(pts, cfg.start_clearance)]
+    if is_mouth(omap, route[0], route[1]):
+        pts = pts[[_drive_clear(world, p, gate, cfg) for p in pts]]
     if len(pts) == 0:
         return None
     yaw = np.arctan2(gate[1] - pts[:, 1], gate[0] - pts[:, 0])
@@ -147,6 +153,17 @@ def _sample_start(world: World, omap: OverheadMap, route: list[int], behaviour: 
         return None
     k = int(np.flatnonzero(ok)[0])
     return np.array([pts[k, 0], pts[k, 1], yaw[k]])
+
+
+def _drive_clear(world: World, start: np.ndarray, gate: np.ndarray, cfg: MissionConfig) -> bool:
+    """Whether a robot can drive straight from `start` to `gate`, up to `start_clearance`
+    short of it, with `drive_clearance` on either side. A start beside a railing's end, whose
+    straight way onto the deck brushes the railing with the water behind it, is not one a
+    mission sets off from."""
+    length = float(np.linalg.norm(gate - start)) - cfg.start_clearance
+    n = max(2, int(np.ceil(length / cfg.path_step)) + 1)
+    line = start + np.linspace(0.0, length, n)[:, None] * (gate - start) / np.linalg.norm(gate - start)
+    return bool(world.clearance_ok(line, cfg.drive_clearance).all())
 
 
 def route_length(omap: OverheadMap, route: list[int], start_xy: np.ndarray) -> float:

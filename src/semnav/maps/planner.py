@@ -75,6 +75,24 @@ def find_route(omap: OverheadMap, start: int, goal: int, avoid: frozenset[int] =
     return route[::-1]
 
 
+def _shared_boundary(omap: OverheadMap, a: int, b: int):
+    """The boundary segments `a` and `b` share (their gap's shortest line where they do
+    not touch), and its pieces of non-zero length."""
+    ga, gb = omap.segments[a].geometry, omap.segments[b].geometry
+    shared = ga.boundary.intersection(gb.buffer(ADJACENCY_TOLERANCE))
+    if shared.is_empty:
+        shared = shapely.shortest_line(ga, gb)
+    return shared, [g for g in getattr(shared, "geoms", [shared]) if g.length > 0]
+
+
+def is_mouth(omap: OverheadMap, a: int, b: int) -> bool:
+    """Whether segments `a` and `b` meet along one straight-ish piece (a road's mouth, the
+    end of a deck), which a robot drives through, rather than all round or along a
+    fenced edge."""
+    parts = _shared_boundary(omap, a, b)[1]
+    return len(parts) == 1 and _is_straightish(parts[0])
+
+
 def gates(omap: OverheadMap, route: list[int], start_xy: np.ndarray | None = None) -> np.ndarray:
     """(len(route) - 1, 2): for each consecutive pair of route segments, a point on their
     shared boundary. Where the boundary is one straight-ish piece (a road's mouth, the
@@ -87,12 +105,8 @@ def gates(omap: OverheadMap, route: list[int], start_xy: np.ndarray | None = Non
     here = None if start_xy is None else np.asarray(start_xy, float)
     blocked = omap.obstacle_union
     for a, b in zip(route[:-1], route[1:]):
-        ga, gb = omap.segments[a].geometry, omap.segments[b].geometry
-        shared = ga.boundary.intersection(gb.buffer(ADJACENCY_TOLERANCE))
-        if shared.is_empty:
-            shared = shapely.shortest_line(ga, gb)
-        parts = [g for g in getattr(shared, "geoms", [shared]) if g.length > 0]
-        if len(parts) == 1 and _is_straightish(parts[0]):
+        shared, parts = _shared_boundary(omap, a, b)
+        if is_mouth(omap, a, b):
             f = np.linspace(0.1, 0.9, 17)
             cand = shapely.line_interpolate_point(parts[0], f, normalized=True)
             clearance = shapely.distance(blocked, cand) if not blocked.is_empty else np.zeros(len(cand))
