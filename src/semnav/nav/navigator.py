@@ -17,15 +17,18 @@ acceleration and its state:
 3. the policy of the active pair's landmark (the goal's, else the start's) is asked for an
    acceleration from (scan, velocity, yaw, C_t, C_s, C_g, bearing), and a LiDAR
    braking filter (`semnav.nav.safety`) caps it so that the robot can always stop
-   short of what the scan shows. On road steps the bearing handed over is the open road
-   ahead nearest the plan's bearing (`steer`): centroid bearings can point across a road
-   that bends on its way to the next landmark;
+   short of what the scan shows. On road steps and in a junction's core (`steer_from`)
+   the bearing handed over is the open way ahead nearest the plan's bearing (`steer`):
+   centroid bearings can point across a road that bends on its way to the next landmark,
+   and a rotated map's bearing between two of a core's arms;
 4. once the plan's final behaviour is confirmed, it drives on for up to `settle_time`
    (`settle_time_open` into road or open space, whose edges the classifier names a few
    metres early) unless it sees the next region already or, along a final facade, the
-   scan shows it level with the wall's middle; then it brakes to a stop and reports done;
-   it reports failed when stuck (no progress for `stuck_time`) or lost (in a behaviour
-   that is neither C_s, C_g nor adjacent to them for `lost_time`).
+   scan shows it level with the wall's middle; then it brakes to a stop and reports done.
+   Time spent reading the region beyond the final one just before (a road read as the
+   next bridge's approach) counts as settling, and a whole settling time of it ends the
+   plan (`settle_credit`). It reports failed when stuck (no progress for `stuck_time`) or
+   lost (in a behaviour that is neither C_s, C_g nor adjacent to them for `lost_time`).
 
 The navigator sees only the learned classifier, never ground truth; the mission runner
 judges it by ground truth.
@@ -63,6 +66,9 @@ class NavigatorConfig:
     settle_time: float = 4.0  # s the last policy keeps driving after the final behaviour is confirmed ...
     settle_time_open: float = 4.0  # s ... when that behaviour is road or open space (large, fuzzy edges)
     settle_exit_steps: int = 8  # smoothed steps in a region beyond the final one that end settling
+    settle_credit: bool = True  # time spent reading a region beyond the final one just before the
+    #                        final one was named counts as settling (a road read as the next bridge's
+    #                        approach until near its end)
     facade_middle: bool = True  # along a final facade, settling also ends level with the middle of
     #                        the wall the scan shows beside the robot (short facades end in a corner)
     stop_gain: float = 2.0  # 1/s, braking a = -stop_gain * v once settled in the final behaviour
@@ -76,8 +82,9 @@ class NavigatorConfig:
     heading_gated: tuple[str, ...] = ("approach_bridge", "enter_intersection", "in_intersection")
     heading_time: float = 1.0  # s, time constant of the travel-direction average
     safety: SafetyConfig | None = SafetyConfig()  # LiDAR braking filter on the policy's command (None: off)
-    open_range: float = 12.0  # m; on road steps, a beam at least this long sees open road
-    steer: bool = True  # on road steps, hand the policy the open road nearest the bearing
+    open_range: float = 12.0  # m; on steered steps, a beam at least this long sees an open way
+    steer: bool = True  # on steered steps, hand the policy the open way nearest the bearing
+    steer_from: tuple[str, ...] = ("road", "in_intersection")  # steered: the steps starting in these
     steer_turn: float = np.deg2rad(100.0)  # rad; open beams further than this from the travel direction
     #                        are the way back, never taken
     junction_arms: int = 3  # open directions a junction's core shows (counted while the robot reads
@@ -108,6 +115,7 @@ class _Counters:
     reaching: int | None = None  # the plan step whose goal is being confirmed
     advanced_at: float = 0.0  # s, when the plan cursor last advanced
     settled: bool = False  # the final behaviour's settling is over: brake from now on
+    settle_credit: float = 0.0  # s of settling already done before the final behaviour was named
     beyond: int = 0  # consecutive steps in a behaviour past the plan's final one
     slow_since: float | None = None
     travel: np.ndarray = field(default_factory=lambda: np.zeros(2))  # m/s, averaged velocity
@@ -255,11 +263,21 @@ class SemanticNavigator:
                     and self._heading_agrees(steps[reached]):
                 back = self._bend_undone(reached)
                 self._subgoal = reached + 1 if back is None else back
+                if self._subgoal >= len(steps) and cfg.settle_credit:
+                    self._c.settle_credit = min(self._time_beyond_before_final(), self._t - self._c.advanced_at)
                 self._c.advanced_at = self._t
                 self._c.reaching, self._c.in_goal = None, 0
                 self._c.lost_since = None
                 if self._subgoal >= len(steps) or steps[self._subgoal].goal not in _CROSSING:
                     self._c.arms = 0
+            elif self._subgoal == len(steps) - 1 and cfg.settle_credit and self._beyond_final(current) \
+                    and min(self._c.beyond + 1, round((self._t - self._c.advanced_at) / self.dt)) * self.dt \
+                    >= self._settle_time():
+                # A region beyond the final one, read for a whole settling time on the final
+                # step: the robot drove into the final region (the only way there) and on,
+                # its settling done, while the classifier never named it.
+                self._subgoal, self._c.settled = len(steps), True
+                self._c.advanced_at = self._t
 
         step_index = min(self._subgoal, len(steps) - 1)
         active = steps[step_index]
@@ -270,11 +288,10 @@ class SemanticNavigator:
         # previous behaviour or its landmark (an approach_bridge read in a bridge's exit
         # road), or one that cannot follow it (an exit_intersection read there) does not.
         final = steps[-1]
-        settle_time = cfg.settle_time_open if final.goal in CONNECTORS else cfg.settle_time
-        follows = ((final.goal, current) in TRANSITIONS and current != final.start
-                   and LANDMARK_OF[current] != LANDMARK_OF[final.start])
-        self._c.beyond = self._c.beyond + 1 if follows else 0
-        settling = (self._subgoal >= len(steps) and self._t - self._c.advanced_at < settle_time
+        settle_time = self._settle_time()
+        self._c.beyond = self._c.beyond + 1 if self._beyond_final(current) else 0
+        settled_for = self._t - self._c.advanced_at + self._c.settle_credit
+        settling = (self._subgoal >= len(steps) and settled_for < settle_time
                     and self._c.beyond < cfg.settle_exit_steps and not self._c.settled
                     and not (cfg.facade_middle and final.goal == "along_building"
                              and past_facade_middle(ranges, self.spec)))
@@ -317,6 +334,31 @@ class SemanticNavigator:
                 return k
         return None
 
+    def _settle_time(self) -> float:
+        final = self.plan.steps[-1].goal
+        return self.config.settle_time_open if final in CONNECTORS else self.config.settle_time
+
+    def _beyond_final(self, behaviour: str) -> bool:
+        """Whether `behaviour` can follow the plan's final one as the next region (the next
+        landmark's entry): not the final step's start, nor anything of its landmark."""
+        final = self.plan.steps[-1]
+        return ((final.goal, behaviour) in TRANSITIONS and behaviour != final.start
+                and LANDMARK_OF[behaviour] != LANDMARK_OF[final.start])
+
+    def _time_beyond_before_final(self) -> float:
+        """Seconds the smoothed behaviour read a region beyond the final one, without a
+        break, just before this run of the final one: a road read as the next bridge's
+        approach until near its end. That driving was in the final region or past it."""
+        final = self.plan.steps[-1].goal
+        history = self._c.history
+        k = len(history)
+        while k > 0 and history[k - 1][1] == final:
+            k -= 1
+        final_from = history[k][0] if k < len(history) else self._t  # this step starts the run
+        while k > 0 and self._beyond_final(history[k - 1][1]):
+            k -= 1
+        return final_from - (history[k][0] if k < len(history) else final_from)
+
     def _bend_undone(self, reached: int) -> int | None:
         """The plan step to go back to when the crossing just completed (`reached` leaves an
         intersection core) never showed `junction_arms` open directions: a road bend, whose
@@ -341,14 +383,16 @@ class SemanticNavigator:
         return abs(_wrap(heading - step.bearing)) <= cfg.heading_tolerance
 
     def _steered(self, step, ranges: np.ndarray, yaw: float) -> float:
-        """The bearing handed to the policy for `step`. On a road step it is the open beam
-        (one that reads at least `open_range`) closest to the plan's bearing, among those
-        within `steer_turn` of the direction of travel: the road leads to the next landmark,
-        and centroid bearings can point across it (a road that bends on the way) or back
-        along it, where the policy alone turned round. No open beam, no travel yet, or any
-        other step: the plan's bearing."""
+        """The bearing handed to the policy for `step`. On a step that starts in one of
+        `steer_from` it is the open beam (one that reads at least `open_range`) closest to the
+        plan's bearing, among those within `steer_turn` of the direction of travel: the road
+        leads to the next landmark, and centroid bearings can point across it (a road that
+        bends on the way) or back along it, where the policy alone turned round; in a
+        junction's core, a bearing between two arms (a rotated map) sent the policy down the
+        wrong one. No open beam, no travel yet, or any other step: the plan's bearing."""
         cfg, bearing = self.config, float(step.bearing)
-        if not cfg.steer or step.start != "road" or float(np.linalg.norm(self._c.travel)) < cfg.stuck_speed:
+        moving = float(np.linalg.norm(self._c.travel)) >= cfg.stuck_speed
+        if not cfg.steer or step.start not in cfg.steer_from or not moving:
             return bearing
         heading = np.arctan2(self._c.travel[1], self._c.travel[0])
         beams = yaw + self.spec.angles
