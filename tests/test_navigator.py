@@ -394,14 +394,14 @@ def test_in_a_junction_core_the_policy_is_steered_down_the_open_arm_nearest_the_
         assert np.isclose(policy.calls[-1][3], np.deg2rad(expected))
 
 
-def test_a_final_road_never_named_ends_after_a_settling_time_read_beyond_it():
+def test_a_final_road_never_named_ends_after_beyond_time_read_beyond_it():
     """The classifier reads the final road as the next junction's arm all the way: after
-    1 s of that on the final step (the settling time) the plan is done and the robot
-    brakes; without the credit it keeps driving the last pair's policy."""
+    1 s of that on the final step (beyond_time) the plan is done and the robot brakes;
+    with the rule off it keeps driving the last pair's policy."""
     labels = ["approach_bridge", "on_bridge", "exit_bridge"] + ["enter_intersection"] * 40
     for credit in (True, False):
         cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time_open=1.0,
-                              settle_exit_steps=100, settle_credit=credit)
+                              settle_exit_steps=100, beyond_time=1.0 if credit else None)
         nav, policies = navigator(labels, cfg)
         states = run(nav, 3 + 9)
         assert states[-1].subgoal == 2 and len(policies["bridge"].calls) == 12

@@ -26,8 +26,8 @@ acceleration and its state:
    metres early) unless it sees the next region already or, along a final facade, the
    scan shows it level with the wall's middle; then it brakes to a stop and reports done.
    Time spent reading the region beyond the final one just before (a road read as the
-   next bridge's approach) counts as settling, and a whole settling time of it ends the
-   plan (`settle_credit`). It reports failed when stuck (no progress for `stuck_time`) or
+   next bridge's approach) counts as settling (`settle_credit`), and `beyond_time` of it
+   on the final step ends the plan: the final region was passed unnamed. It reports failed when stuck (no progress for `stuck_time`) or
    lost (in a behaviour that is neither C_s, C_g nor adjacent to them for `lost_time`).
 
 The navigator sees only the learned classifier, never ground truth; the mission runner
@@ -69,6 +69,8 @@ class NavigatorConfig:
     settle_credit: bool = True  # time spent reading a region beyond the final one just before the
     #                        final one was named counts as settling (a road read as the next bridge's
     #                        approach until near its end)
+    beyond_time: float | None = 6.0  # s of reading a region beyond the final one, on the final step,
+    #                        that end the plan: the final region was passed unnamed (None: never)
     facade_middle: bool = True  # along a final facade, settling also ends level with the middle of
     #                        the wall the scan shows beside the robot (short facades end in a corner)
     stop_gain: float = 2.0  # 1/s, braking a = -stop_gain * v once settled in the final behaviour
@@ -270,12 +272,12 @@ class SemanticNavigator:
                 self._c.lost_since = None
                 if self._subgoal >= len(steps) or steps[self._subgoal].goal not in _CROSSING:
                     self._c.arms = 0
-            elif self._subgoal == len(steps) - 1 and cfg.settle_credit and self._beyond_final(current) \
+            elif self._subgoal == len(steps) - 1 and cfg.beyond_time is not None and self._beyond_final(current) \
                     and min(self._c.beyond + 1, round((self._t - self._c.advanced_at) / self.dt)) * self.dt \
-                    >= self._settle_time():
-                # A region beyond the final one, read for a whole settling time on the final
-                # step: the robot drove into the final region (the only way there) and on,
-                # its settling done, while the classifier never named it.
+                    >= cfg.beyond_time:
+                # A region beyond the final one, read for beyond_time on the final step: the
+                # robot drove into the final region (the only way there) and on, while the
+                # classifier never named it.
                 self._subgoal, self._c.settled = len(steps), True
                 self._c.advanced_at = self._t
 
