@@ -410,3 +410,19 @@ def test_a_final_road_never_named_ends_after_beyond_time_read_beyond_it():
             assert len(policies["bridge"].calls) == 12 and states[-1].status is Status.DONE
         else:
             assert len(policies["bridge"].calls) == 42 and states[-1].status is Status.RUNNING
+
+
+@pytest.mark.parametrize("facade_steps, return_dwell, expected", [(5, 2.0, 1), (25, 2.0, 2), (5, 0.0, 2)])
+def test_a_corner_seen_again_right_after_rounding_it_is_not_the_next_corner(facade_steps, return_dwell, expected):
+    """The robot reaches the plan's first facade round a corner (past -> around -> along).
+    A reading of around_building 0.5 s into the facade is that corner again, and with
+    return_dwell 2 s does not complete the plan's "along -> around" step; after 2.5 s
+    along the facade it is the next corner and does."""
+    plan = Plan([PlanStep("past_building", "along_building", 0.0), PlanStep("along_building", "around_building", 0.0),
+                 PlanStep("around_building", "along_building", 0.0)])
+    labels = ["past_building"] * 3 + ["around_building"] * 5 + ["along_building"] * facade_steps + ["around_building"] * 10
+    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, return_dwell=return_dwell,
+                          heading_tolerance=None)
+    nav = SemanticNavigator(ScriptedClassifier(labels), {"building": RecordingPolicy()}, cfg)
+    nav.reset(None, plan, 0.0)
+    assert run(nav, len(labels))[-1].subgoal == expected

@@ -13,7 +13,9 @@ acceleration and its state:
    `heading_tolerance` of the step's bearing: the plan's one metric hint rules out a
    road bend read as a junction arm, or the way back read as the next landmark. A
    crossing whose core never showed `junction_arms` open directions in the scan was a
-   road bend read as a junction, and the cursor goes back to the junction's entry;
+   road bend read as a junction, and the cursor goes back to the junction's entry. A
+   corner read again less than `return_dwell` after the robot rounded it onto a facade
+   is that corner, not the plan's next one;
 3. the policy of the active pair's landmark (the goal's, else the start's) is asked for an
    acceleration from (scan, velocity, yaw, C_t, C_s, C_g, bearing), and a LiDAR
    braking filter (`semnav.nav.safety`) caps it so that the robot can always stop
@@ -61,6 +63,9 @@ class NavigatorConfig:
     confirm_steps: int = 3  # smoothed steps in C_g before the subgoal counts as reached
     min_dwell: float = 2.5  # s after a subgoal is confirmed before the next can be: every region
     #                        is metres across, so faster sequences are flicker at a border
+    return_dwell: float = 2.0  # s a region must have been read before a return to the one read just
+    #                        before it counts (a rounded corner seen again from the next facade; 0: off) ...
+    return_gated: tuple[str, ...] = ("around_building",)  # ... for a return to one of these
     skip_ahead: int = 2  # later plan steps whose goal also counts (a missed short region) ...
     skippable: tuple[str, ...] = ("road",)  # ... when the regions skipped are these
     settle_time: float = 4.0  # s the last policy keeps driving after the final behaviour is confirmed ...
@@ -262,7 +267,7 @@ class SemanticNavigator:
                 arms = open_directions(ranges >= reach)
                 self._c.arms = max(self._c.arms, arms)
             if reached is not None and self._c.in_goal >= cfg.confirm_steps and dwelt \
-                    and self._heading_agrees(steps[reached]):
+                    and self._heading_agrees(steps[reached]) and not self._back_too_soon(current):
                 back = self._bend_undone(reached)
                 self._subgoal = reached + 1 if back is None else back
                 if self._subgoal >= len(steps) and cfg.settle_credit:
@@ -335,6 +340,18 @@ class SemanticNavigator:
             if current == steps[k].goal:
                 return k
         return None
+
+    def _back_too_soon(self, current: str) -> bool:
+        """Whether `current` is the behaviour read just before the run that preceded it, and
+        that run lasted less than `return_dwell`: the robot is still beside the region it
+        left (a corner it has just rounded, seen again from the facade beyond it)."""
+        if not self.config.return_dwell or current not in self.config.return_gated:
+            return False
+        runs = [(t, b) for k, (t, b, _) in enumerate(self._c.history)
+                if k == 0 or self._c.history[k - 1][1] != b]
+        if len(runs) < 3 or runs[-1][1] != current or runs[-3][1] != current:
+            return False
+        return runs[-1][0] - runs[-2][0] < self.config.return_dwell
 
     def _settle_time(self) -> float:
         final = self.plan.steps[-1].goal
