@@ -82,7 +82,8 @@ class NavigatorConfig:
     done_speed: float = 0.05  # m/s below which a braking robot has stopped
     stuck_speed: float = 0.15  # m/s; slower than this for stuck_time is no progress
     stuck_time: float = 20.0  # s
-    lost_time: float = 25.0  # s in a behaviour unrelated to the active pair before giving up
+    lost_time: float = 60.0  # s in a behaviour unrelated to the active pair before giving up (rural
+    #                        roads read as a deck for over 25 s, with the robot on the right road)
     fallback_landmark: str = CONNECTOR_POLICY  # policy for pairs with no landmark (road <-> open space)
     heading_tolerance: float | None = np.deg2rad(60.0)  # rad; entering a gated behaviour counts only
     #                        while the robot travels within this of the step's bearing (None: off)
