@@ -29,8 +29,9 @@ acceleration and its state:
    scan shows it level with the wall's middle; then it brakes to a stop and reports done.
    Time spent reading the region beyond the final one just before (a road read as the
    next bridge's approach) counts as settling (`settle_credit`), and `beyond_time` of it
-   on the final step ends the plan: the final region was passed unnamed. It reports failed when stuck (no progress for `stuck_time`) or
-   lost (in a behaviour that is neither C_s, C_g nor adjacent to them for `lost_time`).
+   on the final step ends the plan: the final region was passed unnamed. It reports
+   failed when stuck (no progress for `stuck_time`) or lost (in a behaviour that is
+   neither C_s, C_g nor adjacent to them for `lost_time`).
 
 The navigator sees only the learned classifier, never ground truth; the mission runner
 judges it by ground truth.
@@ -123,7 +124,7 @@ class _Counters:
     reaching: int | None = None  # the plan step whose goal is being confirmed
     advanced_at: float = 0.0  # s, when the plan cursor last advanced
     settled: bool = False  # the final behaviour's settling is over: brake from now on
-    settle_credit: float = 0.0  # s of settling already done before the final behaviour was named
+    settled_before: float = 0.0  # s of settling already done before the final behaviour was named
     beyond: int = 0  # consecutive steps in a behaviour past the plan's final one
     slow_since: float | None = None
     travel: np.ndarray = field(default_factory=lambda: np.zeros(2))  # m/s, averaged velocity
@@ -272,18 +273,13 @@ class SemanticNavigator:
                 back = self._bend_undone(reached)
                 self._subgoal = reached + 1 if back is None else back
                 if self._subgoal >= len(steps) and cfg.settle_credit:
-                    self._c.settle_credit = min(self._time_beyond_before_final(), self._t - self._c.advanced_at)
+                    self._c.settled_before = min(self._time_beyond_before_final(), self._t - self._c.advanced_at)
                 self._c.advanced_at = self._t
                 self._c.reaching, self._c.in_goal = None, 0
                 self._c.lost_since = None
                 if self._subgoal >= len(steps) or steps[self._subgoal].goal not in _CROSSING:
                     self._c.arms = 0
-            elif self._subgoal == len(steps) - 1 and cfg.beyond_time is not None and self._beyond_final(current) \
-                    and min(self._c.beyond + 1, round((self._t - self._c.advanced_at) / self.dt)) * self.dt \
-                    >= cfg.beyond_time:
-                # A region beyond the final one, read for beyond_time on the final step: the
-                # robot drove into the final region (the only way there) and on, while the
-                # classifier never named it.
+            elif self._passed_final_unnamed(current):
                 self._subgoal, self._c.settled = len(steps), True
                 self._c.advanced_at = self._t
 
@@ -298,7 +294,7 @@ class SemanticNavigator:
         final = steps[-1]
         settle_time = self._settle_time()
         self._c.beyond = self._c.beyond + 1 if self._beyond_final(current) else 0
-        settled_for = self._t - self._c.advanced_at + self._c.settle_credit
+        settled_for = self._t - self._c.advanced_at + self._c.settled_before
         settling = (self._subgoal >= len(steps) and settled_for < settle_time
                     and self._c.beyond < cfg.settle_exit_steps and not self._c.settled
                     and not (cfg.facade_middle and final.goal == "along_building"
@@ -353,6 +349,16 @@ class SemanticNavigator:
         if len(runs) < 3 or runs[-1][1] != current or runs[-3][1] != current:
             return False
         return runs[-1][0] - runs[-2][0] < self.config.return_dwell
+
+    def _passed_final_unnamed(self, current: str) -> bool:
+        """Whether, on the final step, the robot has read a region beyond the final one for
+        `beyond_time` (since the step began): it drove into the final region, the only way
+        there, and on, while the classifier never named it."""
+        cfg = self.config
+        if cfg.beyond_time is None or self._subgoal != len(self.plan.steps) - 1 or not self._beyond_final(current):
+            return False
+        steps_on_final = round((self._t - self._c.advanced_at) / self.dt)
+        return min(self._c.beyond + 1, steps_on_final) * self.dt >= cfg.beyond_time
 
     def _settle_time(self) -> float:
         final = self.plan.steps[-1].goal
