@@ -248,7 +248,8 @@ def test_a_start_needs_a_clear_straight_drive_to_a_mouth_gate():
     gate = gates(bridge_map, [end, deck])[0]
     np.testing.assert_allclose(gate, [-15.0, 0.0], atol=1e-6)
     cfg = MissionConfig()
-    blocked = shapely.union_all([o.geometry for o in bridge_world.obstacles] + [h.geometry for h in bridge_world.hazards])
+    blocked = shapely.union_all([o.geometry for o in bridge_world.obstacles]
+                                + [h.geometry for h in bridge_world.hazards])
     assert _drive_clear(bridge_world, np.array([-20.0, 0.0]), gate, cfg)
     assert not _drive_clear(bridge_world, np.array([-15.5, 3.3]), gate, cfg)  # passes the railing's end 0.39 m off
     checked = 0

@@ -420,7 +420,8 @@ def test_a_corner_seen_again_right_after_rounding_it_is_not_the_next_corner(faca
     along the facade it is the next corner and does."""
     plan = Plan([PlanStep("past_building", "along_building", 0.0), PlanStep("along_building", "around_building", 0.0),
                  PlanStep("around_building", "along_building", 0.0)])
-    labels = ["past_building"] * 3 + ["around_building"] * 5 + ["along_building"] * facade_steps + ["around_building"] * 10
+    labels = (["past_building"] * 3 + ["around_building"] * 5 + ["along_building"] * facade_steps
+              + ["around_building"] * 10)
     cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, return_dwell=return_dwell,
                           heading_tolerance=None)
     nav = SemanticNavigator(ScriptedClassifier(labels), {"building": RecordingPolicy()}, cfg)
