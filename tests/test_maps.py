@@ -11,7 +11,7 @@ from shapely.geometry import Point
 
 from semnav.errors import ConfigError, SemnavError, WorldFileError
 from semnav.maps.costmap import astar, path_cost, reference_astar
-from semnav.maps.missions import MissionConfig, _drive_clear, sample_missions
+from semnav.maps.missions import MissionConfig, drives_clear, sample_missions
 from semnav.maps.overhead import OverheadMap, load_map, map_from_geojson, map_to_geojson, save_map
 from semnav.maps.plan import (BEARING_RADIUS, Plan, PlanError, PlanStep, load_plan, plan_from_dict, save_plan,
                               transition_bearing)
@@ -250,8 +250,8 @@ def test_a_start_needs_a_clear_straight_drive_to_a_mouth_gate():
     cfg = MissionConfig()
     blocked = shapely.union_all([o.geometry for o in bridge_world.obstacles]
                                 + [h.geometry for h in bridge_world.hazards])
-    assert _drive_clear(bridge_world, np.array([-20.0, 0.0]), gate, cfg)
-    assert not _drive_clear(bridge_world, np.array([-15.5, 3.3]), gate, cfg)  # passes the railing's end 0.39 m off
+    assert drives_clear(bridge_world, np.array([-20.0, 0.0]), gate, cfg)[0]
+    assert not drives_clear(bridge_world, np.array([-15.5, 3.3]), gate, cfg)[0]  # passes the railing's end 0.39 m off
     checked = 0
     for x in np.arange(-29.0, -16.0, 1.0):
         for y in np.arange(-3.25, 3.5, 0.5):
@@ -260,6 +260,6 @@ def test_a_start_needs_a_clear_straight_drive_to_a_mouth_gate():
             driven = shapely.LineString([start, gate - cfg.start_clearance * heading])
             clearance = blocked.distance(driven)
             if abs(clearance - cfg.drive_clearance) > 0.05:
-                assert _drive_clear(bridge_world, start, gate, cfg) == (clearance >= cfg.drive_clearance)
+                assert drives_clear(bridge_world, start, gate, cfg)[0] == (clearance >= cfg.drive_clearance)
                 checked += 1
     assert checked > 100

@@ -144,7 +144,7 @@ def _sample_start(world: World, omap: OverheadMap, route: list[int], behaviour: 
         return None
     pts = pts[world.clearance_ok(pts, cfg.start_clearance)]
     if is_mouth(omap, route[0], route[1]):
-        pts = pts[[_drive_clear(world, p, gate, cfg) for p in pts]]
+        pts = pts[drives_clear(world, pts, gate, cfg)]
     if len(pts) == 0:
         return None
     yaw = np.arctan2(gate[1] - pts[:, 1], gate[0] - pts[:, 0])
@@ -155,15 +155,20 @@ def _sample_start(world: World, omap: OverheadMap, route: list[int], behaviour: 
     return np.array([pts[k, 0], pts[k, 1], yaw[k]])
 
 
-def _drive_clear(world: World, start: np.ndarray, gate: np.ndarray, cfg: MissionConfig) -> bool:
-    """Whether a robot can drive straight from `start` to `gate`, up to `start_clearance`
-    short of it, with `drive_clearance` on either side. A start beside a railing's end, whose
-    straight way onto the deck brushes the railing with the water behind it, is not one a
-    mission sets off from."""
-    length = float(np.linalg.norm(gate - start)) - cfg.start_clearance
-    n = max(2, int(np.ceil(length / cfg.path_step)) + 1)
-    line = start + np.linspace(0.0, length, n)[:, None] * (gate - start) / np.linalg.norm(gate - start)
-    return bool(world.clearance_ok(line, cfg.drive_clearance).all())
+def drives_clear(world: World, starts: np.ndarray, gate: np.ndarray, cfg: MissionConfig) -> np.ndarray:
+    """(N,) whether a robot can drive straight from each of `starts` (N, 2) to `gate`, up to
+    `start_clearance` short of it, with `drive_clearance` on either side. A start beside a
+    railing's end, whose straight way onto the deck brushes the railing with the water
+    behind it, is not one a mission sets off from. One clearance query for all the drives:
+    each is sampled at the same number of points, `path_step` apart or closer."""
+    starts = np.asarray(starts, dtype=float).reshape(-1, 2)
+    offset = gate - starts
+    distance = np.linalg.norm(offset, axis=1)
+    length = np.maximum(distance - cfg.start_clearance, 0.0)
+    n = max(2, int(np.ceil(length.max(initial=0.0) / cfg.path_step)) + 1)
+    along = np.linspace(0.0, 1.0, n)[None, :, None] * (length / np.maximum(distance, 1e-9))[:, None, None]
+    points = starts[:, None, :] + along * offset[:, None, :]
+    return world.clearance_ok(points.reshape(-1, 2), cfg.drive_clearance).reshape(len(starts), n).all(axis=1)
 
 
 def route_length(omap: OverheadMap, route: list[int], start_xy: np.ndarray) -> float:

@@ -85,12 +85,15 @@ def _shared_boundary(omap: OverheadMap, a: int, b: int):
     return shared, [g for g in getattr(shared, "geoms", [shared]) if g.length > 0]
 
 
+def _is_mouth_boundary(parts: list) -> bool:
+    return len(parts) == 1 and _is_straightish(parts[0])
+
+
 def is_mouth(omap: OverheadMap, a: int, b: int) -> bool:
     """Whether segments `a` and `b` meet along one straight-ish piece (a road's mouth, the
     end of a deck), which a robot drives through, rather than all round or along a
     fenced edge."""
-    parts = _shared_boundary(omap, a, b)[1]
-    return len(parts) == 1 and _is_straightish(parts[0])
+    return _is_mouth_boundary(_shared_boundary(omap, a, b)[1])
 
 
 def gates(omap: OverheadMap, route: list[int], start_xy: np.ndarray | None = None) -> np.ndarray:
@@ -106,7 +109,7 @@ def gates(omap: OverheadMap, route: list[int], start_xy: np.ndarray | None = Non
     blocked = omap.obstacle_union
     for a, b in zip(route[:-1], route[1:]):
         shared, parts = _shared_boundary(omap, a, b)
-        if is_mouth(omap, a, b):
+        if _is_mouth_boundary(parts):
             f = np.linspace(0.1, 0.9, 17)
             cand = shapely.line_interpolate_point(parts[0], f, normalized=True)
             clearance = shapely.distance(blocked, cand) if not blocked.is_empty else np.zeros(len(cand))
