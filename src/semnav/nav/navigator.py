@@ -255,6 +255,7 @@ class SemanticNavigator:
             self._known = smoothed
         current = self._known
         steps = self.plan.steps
+        self._c.beyond = self._c.beyond + 1 if self._beyond_final(current) else 0
 
         if self._status is Status.RUNNING and self._subgoal < len(steps):
             reached = self._reached(current)
@@ -293,7 +294,6 @@ class SemanticNavigator:
         # road), or one that cannot follow it (an exit_intersection read there) does not.
         final = steps[-1]
         settle_time = self._settle_time()
-        self._c.beyond = self._c.beyond + 1 if self._beyond_final(current) else 0
         settled_for = self._t - self._c.advanced_at + self._c.settled_before
         settling = (self._subgoal >= len(steps) and settled_for < settle_time
                     and self._c.beyond < cfg.settle_exit_steps and not self._c.settled
@@ -344,8 +344,7 @@ class SemanticNavigator:
         left (a corner it has just rounded, seen again from the facade beyond it)."""
         if not self.config.return_dwell or current not in self.config.return_gated:
             return False
-        runs = [(t, b) for k, (t, b, _) in enumerate(self._c.history)
-                if k == 0 or self._c.history[k - 1][1] != b]
+        runs = self._runs()
         if len(runs) < 3 or runs[-1][1] != current or runs[-3][1] != current:
             return False
         return runs[-1][0] - runs[-2][0] < self.config.return_dwell
@@ -358,7 +357,7 @@ class SemanticNavigator:
         if cfg.beyond_time is None or self._subgoal != len(self.plan.steps) - 1 or not self._beyond_final(current):
             return False
         steps_on_final = round((self._t - self._c.advanced_at) / self.dt)
-        return min(self._c.beyond + 1, steps_on_final) * self.dt >= cfg.beyond_time
+        return min(self._c.beyond, steps_on_final) * self.dt >= cfg.beyond_time
 
     def _settle_time(self) -> float:
         final = self.plan.steps[-1].goal
@@ -375,15 +374,18 @@ class SemanticNavigator:
         """Seconds the smoothed behaviour read a region beyond the final one, without a
         break, just before this run of the final one: a road read as the next bridge's
         approach until near its end. That driving was in the final region or past it."""
-        final = self.plan.steps[-1].goal
+        runs = self._runs()
+        final_from = runs.pop()[0] if runs and runs[-1][1] == self.plan.steps[-1].goal else self._t
+        beyond_from = final_from
+        while runs and self._beyond_final(runs[-1][1]):
+            beyond_from = runs.pop()[0]
+        return final_from - beyond_from
+
+    def _runs(self) -> list[tuple[float, str]]:
+        """(start time s, behaviour) of each run of one smoothed behaviour so far, oldest
+        first (the history also records plan advances within a run)."""
         history = self._c.history
-        k = len(history)
-        while k > 0 and history[k - 1][1] == final:
-            k -= 1
-        final_from = history[k][0] if k < len(history) else self._t  # this step starts the run
-        while k > 0 and self._beyond_final(history[k - 1][1]):
-            k -= 1
-        return final_from - (history[k][0] if k < len(history) else final_from)
+        return [(t, b) for k, (t, b, _) in enumerate(history) if k == 0 or history[k - 1][1] != b]
 
     def _bend_undone(self, reached: int) -> int | None:
         """The plan step to go back to when the crossing just completed (`reached` leaves an
