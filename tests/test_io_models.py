@@ -169,7 +169,7 @@ def test_onnx_encoder_and_actor_match_torch_and_the_live_encoder(tiny_model, pol
     out = tmp_path / "onnx"
     assert main(["export", "onnx", "--out", str(out), "--model", str(folder), "--policy", str(policy_checkpoint)]) == 0
     manifest = json.loads((out / "manifest.json").read_text())
-    assert set(manifest["networks"]) == {"encoder", actor} and manifest["missing"] == {}
+    assert set(manifest["networks"]) == {"encoder", "classifier", actor} and manifest["missing"] == {}
     assert manifest["networks"]["encoder"]["max_abs_error_vs_torch"] < 1e-4
 
     scans = encoder_example(clf.spec, n=50, seed=7)
@@ -189,7 +189,7 @@ def test_onnx_export_says_what_is_missing(tiny_model, tmp_path):
 
     _, clf = tiny_model
     manifest = export_onnx(tmp_path / "enc_only", clf, policies={})
-    assert set(manifest["networks"]) == {"encoder"} and "actor" in manifest["missing"]
+    assert set(manifest["networks"]) == {"encoder", "classifier"} and "actor" in manifest["missing"]
     with pytest.raises(SemnavError, match="nothing to export"):
         export_onnx(tmp_path / "none", None, None)
     assert not (tmp_path / "none").exists()

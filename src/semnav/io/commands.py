@@ -79,12 +79,15 @@ def register(sub) -> None:
     replay.set_defaults(func=run_replay)
 
     export = sub.add_parser("export", help="export networks (ONNX) or a recorded run (rosbag)",
-                            description="Export the perception encoder and the policy actors for onnxruntime, or a "
+                            description="Export the whole behaviour classifier, the perception encoder and the "
+                                        "policy actors for onnxruntime, or a "
                                         "recorded run as a rosbag.")
     esub = export.add_subparsers(dest="format", metavar="FORMAT")
     esub.required = True
     onnx = esub.add_parser("onnx", help="ONNX files plus a manifest, each checked against torch",
-                           description="Write encoder.onnx (perception VAE encoder mean) and actor_<landmark>.onnx "
+                           description="Write classifier.onnx (the whole classifier: ranges -> behaviour, "
+                                       "confidence, noise, cluster, embedding; checked against the live "
+                                       "classifier), encoder.onnx (perception VAE encoder mean) and actor_<landmark>.onnx "
                                        "(each policy's deterministic action) with a manifest, each checked against "
                                        "torch with onnxruntime.")
     onnx.add_argument("--out", required=True, metavar="DIR", help="output folder")
@@ -243,7 +246,11 @@ def run_export_onnx(args) -> int:
         policies = shipped_policies()
     manifest = export_onnx(out, clf, policies, why_no_encoder=why_no_encoder)
     for name, net in manifest["networks"].items():
-        print(f"wrote {out / net['file']}: max |onnxruntime - torch| = {net['max_abs_error_vs_torch']:.2e}")
+        if "max_abs_error_vs_torch" in net:
+            print(f"wrote {out / net['file']}: max |onnxruntime - torch| = {net['max_abs_error_vs_torch']:.2e}")
+        else:  # the whole classifier: checked against the live one
+            print(f"wrote {out / net['file']}: behaviour agrees with the live classifier on "
+                  f"{net['behaviour_agreement_vs_live']:.2%} of {net['checked_on']}")
     for name, why in manifest["missing"].items():
         print(f"not exported: {name}: {why}")
     return 0
