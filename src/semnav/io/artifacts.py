@@ -10,6 +10,8 @@ import platform
 import shutil
 import sys
 import tempfile
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +21,80 @@ from semnav import __version__
 from semnav.errors import SemnavError
 
 MANIFEST = "manifest.json"
+
+
+class ArtifactError(SemnavError, ValueError):
+    """A model or checkpoint folder with a missing, corrupt or inconsistent file (issue 17):
+    the message names the file and what is wrong with it, on one line."""
+
+
+def artifact_file(folder: str | Path, name: str) -> Path:
+    """`folder/name`, refused when it is missing, not a plain file, or a symlink that leads
+    out of the folder (a model folder is read only from inside itself)."""
+    folder = Path(folder)
+    path = folder / name
+    if not path.exists():
+        raise ArtifactError(f"{path} is missing")
+    if path.is_symlink() or any(p.is_symlink() for p in path.relative_to(folder).parents if str(p) != "."):
+        try:
+            inside = path.resolve(strict=True).is_relative_to(folder.resolve(strict=True))
+        except (OSError, RuntimeError):  # a loop of links
+            inside = False
+        if not inside:
+            raise ArtifactError(f"{path} is a symlink that leads out of the folder {folder}; refused")
+    if not path.is_file():
+        raise ArtifactError(f"{path} is not a file")
+    return path
+
+
+def check_arrays(path: str | Path, arrays: dict[str, np.ndarray],
+                 shapes: dict[str, tuple[int, ...]] | None = None, extra_ok: bool = False,
+                 shapes_from: str = "") -> None:
+    """Every array numeric and finite and, where `shapes` is given, exactly the expected
+    names with the expected shapes (`shapes_from` says where they come from, for the
+    message); the error names the file and the tensor."""
+    for name, a in arrays.items():
+        if a.dtype.kind not in "fiub":
+            raise ArtifactError(f"{path}: tensor {name!r} has dtype {a.dtype}, expected numbers")
+        if a.dtype.kind == "f" and not np.isfinite(a).all():
+            bad = int((~np.isfinite(a)).sum())
+            raise ArtifactError(f"{path}: tensor {name!r} holds {bad} NaN or infinite value(s)")
+    if shapes is None:
+        return
+    missing = [k for k in shapes if k not in arrays]
+    if missing:
+        raise ArtifactError(f"{path} lacks tensor(s) {', '.join(missing[:5])}"
+                            + (f" and {len(missing) - 5} more" if len(missing) > 5 else ""))
+    unexpected = [k for k in arrays if k not in shapes]
+    if unexpected and not extra_ok:
+        raise ArtifactError(f"{path} holds unexpected tensor(s) {', '.join(unexpected[:5])}")
+    for name, shape in shapes.items():
+        if tuple(arrays[name].shape) != tuple(shape):
+            raise ArtifactError(f"{path}: tensor {name!r} has shape {tuple(arrays[name].shape)}, "
+                                f"expected {tuple(shape)}" + (f" by {shapes_from}" if shapes_from else ""))
+
+
+def load_safetensors(path: str | Path, shapes: dict[str, tuple[int, ...]] | None = None,
+                     extra_ok: bool = False, shapes_from: str = "") -> dict[str, np.ndarray]:
+    """The tensors of a safetensors file as numpy arrays, checked (see `check_arrays`): a
+    zero-byte, truncated or foreign file, a NaN or infinite weight and a tensor of the wrong
+    shape are refused with an ArtifactError naming the file."""
+    from safetensors import SafetensorError
+    from safetensors.numpy import load_file
+
+    path = Path(path)
+    if path.stat().st_size == 0:
+        raise ArtifactError(f"{path} is empty (0 bytes)")
+    try:
+        arrays = load_file(str(path))
+    except (SafetensorError, OSError, ValueError, TypeError) as e:
+        raise ArtifactError(f"{path} is truncated or not a safetensors file: {one_line(e)}") from e
+    check_arrays(path, arrays, shapes, extra_ok, shapes_from)
+    return arrays
+
+
+def one_line(e: BaseException) -> str:
+    return " ".join(str(e).split())
 
 
 def library_versions() -> dict[str, str]:
@@ -59,17 +135,22 @@ def read_manifest(folder: str | Path, kind: str, format_version: int) -> dict:
     """Read and check a manifest; errors name the file and what is wrong with it."""
     path = Path(folder) / MANIFEST
     if not Path(folder).is_dir():
-        raise SemnavError(f"model folder {folder} does not exist")
-    if not path.is_file():
-        raise SemnavError(f"{path} is missing: {folder} is not a semnav {kind} artifact")
+        if Path(folder).exists():
+            raise ArtifactError(f"model folder {folder} is not a folder")
+        raise ArtifactError(f"model folder {folder} does not exist")
+    if not path.exists():
+        raise ArtifactError(f"{path} is missing: {folder} is not a semnav {kind} artifact")
+    path = artifact_file(folder, MANIFEST)
     try:
         manifest = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise SemnavError(f"{path} is corrupt: {e}") from e
+    except (json.JSONDecodeError, UnicodeDecodeError, OSError, RecursionError) as e:
+        raise ArtifactError(f"{path} is corrupt: {one_line(e)}") from e
+    if not isinstance(manifest, dict):
+        raise ArtifactError(f"{path} is corrupt: expected a JSON object, got {type(manifest).__name__}")
     if manifest.get("kind") != kind:
-        raise SemnavError(f"{path} describes a {manifest.get('kind')!r} artifact, expected {kind!r}")
+        raise ArtifactError(f"{path} describes a {manifest.get('kind')!r} artifact, expected {kind!r}")
     if manifest.get("format_version") != format_version:
-        raise SemnavError(f"{path} has format version {manifest.get('format_version')}, this semnav reads {format_version}")
+        raise ArtifactError(f"{path} has format version {manifest.get('format_version')}, this semnav reads {format_version}")
     return manifest
 
 
@@ -77,12 +158,15 @@ def load_npz(path: str | Path) -> dict[str, np.ndarray]:
     """Arrays of an npz file, refusing pickled objects; errors name the file."""
     path = Path(path)
     if not path.is_file():
-        raise SemnavError(f"{path} is missing")
+        raise ArtifactError(f"{path} is missing" if not path.exists() else f"{path} is not a file")
     try:
-        with np.load(path, allow_pickle=False) as data:
+        data = np.load(path, allow_pickle=False)
+        if not isinstance(data, np.lib.npyio.NpzFile):
+            raise ValueError("a single .npy array, not an npz archive")
+        with data:
             return {k: data[k] for k in data.files}
-    except (ValueError, OSError, EOFError) as e:
-        raise SemnavError(f"{path} is corrupt or not an npz file: {e}") from e
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, zlib.error, KeyError) as e:
+        raise ArtifactError(f"{path} is corrupt or not an npz file: {one_line(e)}") from e
 
 
 class staged_folder:

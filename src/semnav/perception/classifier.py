@@ -23,10 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from semnav.errors import SemnavError
-from semnav.io.artifacts import load_npz, read_manifest, write_manifest
+from semnav.io.artifacts import (ArtifactError, one_line, artifact_file, load_npz, load_safetensors, read_manifest,
+                                 write_manifest)
 from semnav.perception.clusters import ClusterModel
 from semnav.perception.config import PerceptionConfig
-from semnav.perception.encoder import NumpyEncoder
+from semnav.perception.encoder import NumpyEncoder, vae_shapes
 from semnav.perception.labelmap import UNKNOWN, UNKNOWN_ID, LabelMap
 from semnav.sensors.scan import ScanSpec
 from semnav.vocabulary import BEHAVIOURS
@@ -125,38 +126,52 @@ class BehaviorClassifier:
 
     @classmethod
     def load(cls, folder: str | Path) -> "BehaviorClassifier":
-        """Load a model folder; errors name the missing or corrupt file."""
-        from safetensors import SafetensorError
-        from safetensors.numpy import load_file
-
+        """Load a model folder, checking every file before any of it is used (issue 17): the
+        manifest's kind, version and fields, every VAE tensor's name, shape and finiteness,
+        the cluster arrays' consistency and the label map. A bad folder raises an
+        ArtifactError naming the file and the problem; no symlink out of the folder is read."""
         folder = Path(folder)
         manifest = read_manifest(folder, KIND, FORMAT_VERSION)
+        where = folder / "manifest.json"
         try:
             spec = ScanSpec.from_dict(manifest["scan_spec"])
             config = PerceptionConfig.from_dict(manifest["config"])
             cl = manifest["clusters"]
-        except (KeyError, TypeError, ValueError) as e:
-            raise SemnavError(f"{folder / 'manifest.json'} is corrupt: missing or bad field {e}") from e
-        path = folder / "vae.safetensors"
-        if not path.is_file():
-            raise SemnavError(f"{path} is missing")
+            shapes = vae_shapes(spec.n_beams, config.vae)
+            min_samples, min_cluster_size = _int_field(cl, "min_samples"), _int_field(cl, "min_cluster_size")
+            radius = cl["fallback_radius"]
+            if min_samples < 1 or min_cluster_size < 2:
+                raise ValueError(f"clusters min_samples {min_samples} must be >= 1 and min_cluster_size "
+                                 f"{min_cluster_size} >= 2")
+            if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not radius >= 0:
+                raise ValueError(f"clusters fallback_radius must be a number >= 0 (inf allowed), got {radius!r}")
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise ArtifactError(f"{where} is corrupt: missing or bad field {one_line(e)}") from e
+        path = artifact_file(folder, "vae.safetensors")
+        weights = load_safetensors(path, shapes, shapes_from="the config in manifest.json")
+        path = artifact_file(folder, "clusters.npz")
+        arrays = load_npz(path)
         try:
-            weights = load_file(str(path))
-        except (SafetensorError, OSError, ValueError) as e:
-            raise SemnavError(f"{path} is corrupt: {e}") from e
-        arrays = load_npz(folder / "clusters.npz")
-        try:
-            clusters = ClusterModel.from_arrays(arrays, cl["min_samples"], cl["min_cluster_size"],
-                                                cl["fallback_radius"])
-            label_map = LabelMap.load(folder / "label_map.json", clusters.n_clusters)
-            return cls(spec, config, weights, clusters, label_map, manifest)
-        except KeyError as e:
-            raise SemnavError(f"{folder}: a model file lacks the entry {e}") from e
+            clusters = ClusterModel.from_arrays(arrays, min_samples, min_cluster_size, radius)
+        except SemnavError as e:
+            raise ArtifactError(f"{path}: {e}") from e
+        if clusters.data.shape[1] != config.vae.latent_dim:
+            raise ArtifactError(f"{path}: embeddings are {clusters.data.shape[1]}-D, the VAE's latent is "
+                                f"{config.vae.latent_dim}-D")
+        label_map = LabelMap.load(artifact_file(folder, "label_map.json"), clusters.n_clusters)
+        return cls(spec, config, weights, clusters, label_map, manifest)
 
     @classmethod
     def load_default(cls) -> "BehaviorClassifier":
         """The perception model shipped in semnav/models/perception/."""
         return cls.load(default_model_path())
+
+
+def _int_field(d: dict, key: str) -> int:
+    value = d[key]
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{key!r} must be an integer, got {value!r}")
+    return value
 
 
 def default_model_path() -> Path:

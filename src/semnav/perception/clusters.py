@@ -137,6 +137,68 @@ def _nearest(points, sorted_data, sorted_proj, perm, u):
     return d, i
 
 
+def _check_arrays(data, core, tree_parent, tree_child, tree_lambda, tree_size, labels, min_samples,
+                  fallback_radius) -> None:
+    """Refuse cluster arrays the compiled prediction loop could index out of bounds or loop
+    forever on (issue 17): it runs without bounds checks, so a bad file would crash the
+    process instead of raising."""
+    arrays = {"data": data, "core": core, "tree_parent": tree_parent, "tree_child": tree_child,
+              "tree_lambda": tree_lambda, "tree_size": tree_size, "labels": labels}
+    arrays = {k: np.asarray(v) for k, v in arrays.items()}
+    for k, a in arrays.items():
+        want = "f" if k in ("data", "core", "tree_lambda") else "i"
+        if a.dtype.kind not in (want + ("iu" if want == "f" else "u")):
+            raise SemnavError(f"cluster array {k!r} has dtype {a.dtype}, expected "
+                              f"{'floats' if want == 'f' else 'integers'}")
+        if a.ndim != (2 if k == "data" else 1):
+            raise SemnavError(f"cluster array {k!r} has shape {a.shape}, expected {'2-D' if k == 'data' else '1-D'}")
+    data, core, parent, child = arrays["data"], arrays["core"], arrays["tree_parent"], arrays["tree_child"]
+    lam, size, labels = arrays["tree_lambda"], arrays["tree_size"], arrays["labels"]
+    n = len(data)
+    try:
+        min_samples = int(min_samples)
+    except (TypeError, ValueError):
+        raise SemnavError(f"min_samples must be an integer, got {min_samples!r}") from None
+    if min_samples < 1 or n < 2 * min_samples or data.shape[1] < 1:
+        raise SemnavError(f"cluster arrays hold {n} points of dimension {data.shape[1]}; min_samples "
+                          f"{min_samples} needs at least 1 and 2 * min_samples points")
+    if core.shape != (n,) or labels.shape != (n,):
+        raise SemnavError(f"inconsistent cluster arrays: {n} points, core {core.shape}, labels {labels.shape}")
+    if not np.isfinite(data).all():
+        raise SemnavError("cluster array 'data' holds NaN or infinite embeddings")
+    if not (np.isfinite(core).all() and (core >= 0).all()):
+        raise SemnavError("cluster array 'core' holds NaN, infinite or negative core distances")
+    m = len(parent)
+    if not (len(child) == len(lam) == len(size) == m) or m == 0:
+        raise SemnavError(f"condensed tree arrays differ in length or are empty: parent {m}, child {len(child)}, "
+                          f"lambda {len(lam)}, size {len(size)}")
+    if np.isnan(lam).any() or (lam < 0).any():
+        raise SemnavError("condensed tree 'tree_lambda' holds NaN or negative values")
+    if (size < 1).any():
+        raise SemnavError("condensed tree 'tree_size' holds sizes below 1")
+    n_nodes = int(max(parent.max(), child.max())) - n + 1
+    if parent.min() != n or n_nodes < 1:
+        raise SemnavError(f"condensed tree: the root must be node {n} (one past the last point), "
+                          f"found parents {parent.min()}..{parent.max()}")
+    is_point = size == 1
+    if (child[is_point] < 0).any() or (child[is_point] >= n).any() or (child[~is_point] <= parent[~is_point]).any():
+        raise SemnavError("condensed tree: a point row names no fitted point, or a cluster is not "
+                          "numbered after its parent (the tree must be acyclic)")
+    if (labels < -1).any():
+        raise SemnavError("cluster array 'labels' holds values below -1")
+    present = np.unique(labels[labels >= 0])
+    if len(present) and not np.array_equal(present, np.arange(len(present))):
+        raise SemnavError(f"cluster array 'labels' skips cluster ids (found {len(present)} ids up to "
+                          f"{present[-1]}); labels must be 0..k-1")
+    if fallback_radius is not None:
+        try:
+            radius = float(fallback_radius)
+        except (TypeError, ValueError):
+            raise SemnavError(f"fallback_radius must be a number, got {fallback_radius!r}") from None
+        if np.isnan(radius) or radius < 0:
+            raise SemnavError(f"fallback_radius must be >= 0 (inf allowed), got {radius}")
+
+
 class _SortedPoints:
     """Points sorted along their principal axis, for the exact sweep search."""
 
@@ -164,6 +226,8 @@ class ClusterModel:
     def __init__(self, data: np.ndarray, core: np.ndarray, tree_parent: np.ndarray, tree_child: np.ndarray,
                  tree_lambda: np.ndarray, tree_size: np.ndarray, labels: np.ndarray, min_samples: int,
                  min_cluster_size: int, fallback_radius: float | None = None) -> None:
+        _check_arrays(data, core, tree_parent, tree_child, tree_lambda, tree_size, labels, min_samples,
+                      fallback_radius)
         self.data = np.ascontiguousarray(data, dtype=np.float64)
         self.core = np.ascontiguousarray(core, dtype=np.float64)
         self.tree_parent = np.asarray(tree_parent, dtype=np.int64)
@@ -173,10 +237,6 @@ class ClusterModel:
         self.labels = np.asarray(labels, dtype=np.int64)
         self.min_samples = int(min_samples)
         self.min_cluster_size = int(min_cluster_size)
-        n = len(self.data)
-        if self.core.shape != (n,) or self.labels.shape != (n,) or n < 2 * self.min_samples:
-            raise SemnavError(f"inconsistent cluster arrays: {n} points, core {self.core.shape}, "
-                              f"labels {self.labels.shape}, min_samples {self.min_samples}")
         self._derive()
         self.fallback_radius = float(fallback_radius) if fallback_radius is not None else self.default_radius(1.0)
 
@@ -275,19 +335,35 @@ class ClusterModel:
     def approximate_predict(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(labels (N,) int64 with -1 noise, probabilities (N,)): the same numbers as
         hdbscan.approximate_predict on the fitted clusterer."""
-        z = np.ascontiguousarray(np.atleast_2d(z), dtype=np.float64)
-        if self.n_clusters == 0:
-            return np.full(len(z), -1, dtype=np.int64), np.zeros(len(z))
+        z, ok = self._finite_rows(z)
+        labels, probs = np.full(len(z), -1, dtype=np.int64), np.zeros(len(z))
+        if self.n_clusters == 0 or not ok.any():
+            return labels, probs
         a = self._all
-        return _approximate_predict(z, a.data, a.proj, a.perm, a.u, self.core, self.min_samples,
-                                    self.point_parent, self.point_lambda, self.up_parent, self.up_lambda,
-                                    self.node_label, self.node_max_lambda, self.root)
+        out = _approximate_predict(z if ok.all() else np.ascontiguousarray(z[ok]), a.data, a.proj, a.perm, a.u,
+                                   self.core, self.min_samples, self.point_parent, self.point_lambda,
+                                   self.up_parent, self.up_lambda, self.node_label, self.node_max_lambda, self.root)
+        if ok.all():
+            return out
+        labels[ok], probs[ok] = out
+        return labels, probs
+
+    def _finite_rows(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """z as (N, D) float64 and a mask of its finite rows: a NaN or infinite embedding never
+        reaches the compiled loops (it has no nearest neighbour; issue 17), it is noise."""
+        z = np.ascontiguousarray(np.atleast_2d(z), dtype=np.float64)
+        if z.ndim != 2 or z.shape[1] != self.data.shape[1]:
+            raise SemnavError(f"embeddings have shape {z.shape}; the clusters were fitted on "
+                              f"{self.data.shape[1]}-D embeddings")
+        return z, np.isfinite(z).all(axis=1)
 
     def nearest_cluster(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cluster (N,), distance (N,)) of the nearest clustered fit point."""
-        z = np.ascontiguousarray(np.atleast_2d(z), dtype=np.float64)
-        if self._clustered is None:
-            return np.full(len(z), -1, dtype=np.int64), np.full(len(z), np.inf)
+        z, ok = self._finite_rows(z)
+        cluster, dist = np.full(len(z), -1, dtype=np.int64), np.full(len(z), np.inf)
+        if self._clustered is None or not ok.any():
+            return cluster, dist
         c = self._clustered
-        d, i = _nearest(z, c.data, c.proj, c.perm, c.u)
-        return self.labels[self._clustered_index[i]], d
+        d, i = _nearest(np.ascontiguousarray(z[ok]), c.data, c.proj, c.perm, c.u)
+        cluster[ok], dist[ok] = self.labels[self._clustered_index[i]], d
+        return cluster, dist

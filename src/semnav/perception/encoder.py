@@ -14,8 +14,32 @@ import numpy as np
 
 from semnav.perception.config import VAEConfig
 from semnav.perception.vae import conv_lengths
+from semnav.vocabulary import N_BEHAVIOURS
 
 CHUNK = 128  # scans per forward pass in a large batch
+
+
+def vae_shapes(n_beams: int, cfg: VAEConfig) -> dict[str, tuple[int, ...]]:
+    """The shape of every tensor of a `ConvVAE(n_beams, cfg)` state_dict, computed without
+    torch: what a model folder's vae.safetensors must hold (checked at load, issue 17)."""
+    lengths = conv_lengths(n_beams, len(cfg.channels))
+    shapes: dict[str, tuple[int, ...]] = {}
+    c_in = 1
+    for i, c in enumerate(cfg.channels):
+        shapes[f"enc_convs.{i}.weight"], shapes[f"enc_convs.{i}.bias"] = (c, c_in, cfg.kernel), (c,)
+        c_in = c
+    flat = cfg.channels[-1] * lengths[-1]
+    shapes.update({"enc_fc.weight": (cfg.hidden, flat), "enc_fc.bias": (cfg.hidden,),
+                   "enc_out.weight": (2 * cfg.latent_dim, cfg.hidden), "enc_out.bias": (2 * cfg.latent_dim,),
+                   "dec_fc.weight": (cfg.hidden, cfg.latent_dim), "dec_fc.bias": (cfg.hidden,),
+                   "dec_fc2.weight": (flat, cfg.hidden), "dec_fc2.bias": (flat,)})
+    rev = list(cfg.channels[::-1])
+    for i, (a, b) in enumerate(zip(rev, rev[1:] + [1])):
+        shapes[f"dec_convs.{i}.weight"], shapes[f"dec_convs.{i}.bias"] = (b, a, cfg.kernel), (b,)
+    if cfg.label_weight > 0:
+        shapes.update({"label_head.0.weight": (cfg.hidden, cfg.latent_dim), "label_head.0.bias": (cfg.hidden,),
+                       "label_head.2.weight": (N_BEHAVIOURS, cfg.hidden), "label_head.2.bias": (N_BEHAVIOURS,)})
+    return shapes
 
 
 class NumpyEncoder:

@@ -97,8 +97,9 @@ class LabelMap:
             doc = json.loads(path.read_text())
             rows = [ClusterLabel(int(e["cluster"]), str(e["label"]), int(e.get("support", 0)),
                                  float(e.get("purity", float("nan")))) for e in doc["clusters"]]
-        except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, ValueError) as e:
-            raise SemnavError(f"{path} is corrupt or not a label map: {e}") from e
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError, KeyError, TypeError, ValueError,
+                AttributeError, RecursionError) as e:
+            raise SemnavError(f"{path} is corrupt or not a label map: {' '.join(str(e).split())}") from e
         return cls(rows, n_clusters, str(path))
 
     def purity(self) -> float:

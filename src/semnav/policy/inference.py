@@ -13,10 +13,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 
 from semnav.errors import ConfigError, SemnavError
-from semnav.io.artifacts import read_manifest, staged_folder, write_manifest
+from semnav.io.artifacts import (ArtifactError, artifact_file, load_safetensors, one_line, read_manifest,
+                                 staged_folder, write_manifest)
 from semnav.policy.dgppo import DGPPOConfig
 from semnav.policy.env import EnvConfig, TransitionVecEnv, make_pool
 from semnav.policy.networks import Actor
@@ -27,6 +28,7 @@ from semnav.vocabulary import BEHAVIOURS
 
 KIND = "transition_policy"
 FORMAT_VERSION = 1
+MAX_WIDTH = 4096  # units per layer (and observation size) a loaded config may ask for; shipped: 64 (73)
 EVAL_SEED_BASE = 10_000_000  # held-out worlds: training pools use seeds 100000 * (seed + 1) + i
 
 
@@ -45,17 +47,16 @@ class TransitionPolicy:
 
     @classmethod
     def load(cls, folder: str | Path) -> TransitionPolicy:
-        """Load an exported policy folder (manifest.json + actor.safetensors)."""
+        """Load an exported policy folder (manifest.json + actor.safetensors), checked before
+        use (issue 17): the manifest's kind, version and config, and every actor tensor's
+        name, shape and finiteness. A bad folder raises an ArtifactError naming the file."""
+        folder = Path(folder)
         manifest = read_manifest(folder, KIND, FORMAT_VERSION)
-        cfg = DGPPOConfig.from_dict(manifest["config"])
-        actor = Actor(agent_dim(cfg.env.spec), cfg.width)
-        path = Path(folder) / "actor.safetensors"
-        if not path.is_file():
-            raise SemnavError(f"{path} is missing")
-        try:
-            actor.load_state_dict(load_file(str(path)))
-        except (RuntimeError, OSError) as e:
-            raise SemnavError(f"{path} does not hold this policy's weights: {e}") from e
+        cfg = _config(folder / "manifest.json", manifest.get("config"))
+        actor = _actor(cfg, folder / "manifest.json")
+        tensors = load_safetensors(artifact_file(folder, "actor.safetensors"), _shapes(actor),
+                                   shapes_from="the config in manifest.json")
+        actor.load_state_dict({k: torch.from_numpy(v) for k, v in tensors.items()})
         return cls(actor, cfg.env, manifest)
 
     @classmethod
@@ -76,13 +77,25 @@ class TransitionPolicy:
 
     @classmethod
     def _from_checkpoint(cls, run: Path) -> TransitionPolicy:
-        meta = json.loads((run / "checkpoint" / "state.json").read_text())
-        cfg = DGPPOConfig.from_dict(meta["config"])
-        tensors = load_file(str(run / "checkpoint" / "state.safetensors"))
-        actor = Actor(agent_dim(cfg.env.spec), cfg.width)
-        actor.load_state_dict({k[len("net.actor."):]: v for k, v in tensors.items() if k.startswith("net.actor.")})
-        return cls(actor, cfg.env, {"config": meta["config"], "iteration": meta["iteration"],
-                                    "env_steps": meta["env_steps"], "wall_s": meta["wall_s"]})
+        """The actor of a training run's last checkpoint, checked as `load` checks a policy."""
+        run = Path(run)
+        state = artifact_file(run, "checkpoint/state.json")
+        try:
+            meta = json.loads(state.read_text())
+            if not isinstance(meta, dict):
+                raise ValueError(f"expected a JSON object, got {type(meta).__name__}")
+            info = {"config": meta["config"], "iteration": meta["iteration"], "env_steps": meta["env_steps"],
+                    "wall_s": meta["wall_s"]}
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError, RecursionError, KeyError, ValueError) as e:
+            raise ArtifactError(f"{state} is corrupt: {one_line(e)}") from e
+        cfg = _config(state, info["config"])
+        actor = _actor(cfg, state)
+        prefix = "net.actor."
+        shapes = {prefix + k: v for k, v in _shapes(actor).items()}
+        path = artifact_file(run, "checkpoint/state.safetensors")
+        tensors = load_safetensors(path, shapes, extra_ok=True, shapes_from="the config in state.json")
+        actor.load_state_dict({k[len(prefix):]: torch.from_numpy(v) for k, v in tensors.items() if k in shapes})
+        return cls(actor, cfg.env, info)
 
     def act(self, scan: np.ndarray, velocity: np.ndarray, yaw: np.ndarray, current: np.ndarray,
             start: np.ndarray, goal: np.ndarray, bearing: np.ndarray) -> np.ndarray:
@@ -99,6 +112,32 @@ class TransitionPolicy:
         with torch.inference_mode():
             mean, _ = self.actor(torch.as_tensor(obs, dtype=torch.float32))
         return np.clip(mean.numpy(), -1.0, 1.0)
+
+
+def _config(where: Path, config) -> DGPPOConfig:
+    try:
+        if not isinstance(config, dict):
+            raise TypeError(f"'config' must be an object, got {type(config).__name__}")
+        return DGPPOConfig.from_dict(config)
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise ArtifactError(f"{where} is corrupt: bad 'config' ({one_line(e)})") from e
+
+
+def _actor(cfg: DGPPOConfig, where: Path) -> Actor:
+    width = cfg.width
+    if isinstance(width, bool) or not isinstance(width, int) or not 1 <= width <= MAX_WIDTH:
+        raise ArtifactError(f"{where}: network width {width!r} is not an integer in [1, {MAX_WIDTH}]")
+    try:
+        dim = agent_dim(cfg.env.spec)
+        if not 1 <= dim <= MAX_WIDTH:
+            raise ValueError(f"an observation of {dim} numbers (ScanSpec {cfg.env.spec})")
+        return Actor(dim, width)
+    except (TypeError, ValueError, RuntimeError) as e:
+        raise ArtifactError(f"{where}: its config builds no actor ({one_line(e)})") from e
+
+
+def _shapes(actor: Actor) -> dict[str, tuple[int, ...]]:
+    return {k: tuple(v.shape) for k, v in actor.state_dict().items()}
 
 
 def export_policy(run: str | Path, out: str | Path, command: str | None = None,
