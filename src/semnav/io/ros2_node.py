@@ -1,19 +1,44 @@
-"""A ROS 2 node around the semnav Navigator (issue 7, part 6; see docs/ROS2.md).
+"""A ROS 2 node around the semnav Navigator (issue 7, part 6; issue 18; see docs/ROS2.md).
 
-It subscribes to a LiDAR topic (sensor_msgs/PointCloud2, sensor_msgs/LaserScan or a Livox
-CustomMsg) and nav_msgs/Odometry; each scan, it calls `navigator.step(scan, yaw,
-velocity) -> (accel, state)` (the Navigator of DESIGN.md section 1: world-frame
-acceleration in m/s^2 and its state) and publishes the behaviour (std_msgs/String) and
-the command (geometry_msgs/Twist or geometry_msgs/Accel, in the body frame).
+It subscribes to a LiDAR topic (sensor_msgs/LaserScan, sensor_msgs/PointCloud2 or a Livox
+CustomMsg) and nav_msgs/Odometry, both with sensor-data QoS by default (best effort, depth
+5: a reliable subscriber would receive nothing from the best-effort drivers most LiDARs
+ship with, while a best-effort one also hears reliable publishers). Each scan it calls
+`navigator.step(scan, yaw, velocity) -> (accel, state)` (DESIGN.md section 1: a
+world-frame acceleration in m/s^2 and the navigator's state) and publishes
 
-rclpy is not on PyPI, so only `main` and `make_node` import it; the message conversion
-and parameter handling below are plain Python and tested without ROS. They read messages
-by field name, so rclpy's messages and rosbags' deserialised ones both work.
+- `semnav_interfaces/msg/SemanticState` (stamped with the scan's header stamp): the
+  smoothed and raw behaviour, confidence, noise flag, cluster, plan step, plan status;
+- the command as `geometry_msgs/TwistStamped` (or `AccelStamped`) in `base_frame`, from one
+  of four command modes (`command_mode`): `diff_drive` (v, omega), `ackermann`
+  (v, steering; also `ackermann_msgs/AckermannDriveStamped` when `ackermann_topic` is
+  set), `holonomic` (vx, vy, omega) or `accel`;
+- `diagnostic_msgs/DiagnosticArray` on /diagnostics: step latency (last, median) and the
+  share of noise scans.
+
+A `navigate_plan` action (`semnav_interfaces/action/NavigatePlan`) takes a plan (the YAML
+or JSON of `semnav plan`) and reports feedback (behaviour, step, confidence) and a result
+(done or failed, and why).
+
+Timing uses the messages' header stamps, never the node's clock: the step period, the
+odometry matched to a scan (interpolated between the messages either side) and the age
+limit on it. The sensor mount (base_frame <- scan frame) comes from TF, with the
+`mount_*` parameters as the fallback. Frames follow REP-105 (`base_link`, `odom`).
+
+Safety: scans are sanitised (ScanSpec.sanitize: NaN, +-inf and out-of-range beams,
+REP-117) before any use, and every command is checked finite and clamped to its limits
+before it is published; a step that fails or yields a non-finite value publishes a stop.
+
+rclpy is not on PyPI, so only `make_node` and `main` import ROS; everything else is plain
+Python, tested without ROS, and reads messages by field name (rclpy's and rosbags'
+deserialised messages both work).
 """
 
 from __future__ import annotations
 
 import math
+import time
+from collections import deque
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -22,44 +47,92 @@ import numpy as np
 from semnav.errors import ConfigError, SemnavError
 from semnav.io.laserscan import LaserScanGeometry, laserscan_to_scan
 from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
-from semnav.io.rosbag import MIN_STEP_SHARE, livox_points, odometry_state, pointcloud2_points
+from semnav.io.rosbag import (MIN_STEP_SHARE, interpolate_odometry, livox_points, odometry_state,
+                              pointcloud2_points, stamp_seconds)
 from semnav.sensors.scan import ScanSpec
 
 INPUT_TYPES = ("pointcloud2", "laserscan", "livox")
-COMMAND_TYPES = ("twist", "accel")
+COMMAND_MODES = ("diff_drive", "ackermann", "holonomic", "accel")
+QOS_PROFILES = ("sensor_data", "reliable")
+# SemanticState.status values (the constants of msg/SemanticState.msg).
+STATUS = {"idle": 0, "waiting": 1, "running": 2, "done": 3, "failed": 4}
+NO_HEADING_SPEED = 0.05  # m/s: below this the desired velocity has no direction to turn to
 
 
 @dataclass(frozen=True)
 class NodeParams:
-    """ROS parameters of the node (declared with these defaults; `ros2 run ... --ros-args -p name:=value`)."""
+    """ROS parameters of the node (declared with these defaults; config/params.yaml of the
+    semnav_ros package sets them, `--ros-args -p name:=value` overrides)."""
 
-    lidar_topic: str = "/livox/lidar"  # LiDAR input topic
-    input_type: str = "livox"  # pointcloud2, laserscan or livox (CustomMsg)
+    # --- topics and QoS
+    lidar_topic: str = "/scan"  # LiDAR input topic
+    input_type: str = "laserscan"  # laserscan, pointcloud2 or livox (livox_ros_driver2 CustomMsg)
     odom_topic: str = "/odom"  # nav_msgs/Odometry: yaw and velocity
-    behaviour_topic: str = "/semnav/behaviour"  # std_msgs/String output: the current behaviour
-    command_topic: str = "/cmd_vel"  # command output
-    command_type: str = "twist"  # twist (velocity, body frame) or accel (acceleration, body frame)
-    min_height: float = -0.3  # m, lowest point kept (sensor frame), point clouds only
-    max_height: float = 1.0  # m, highest point kept (sensor frame), point clouds only
+    state_topic: str = "/semnav/state"  # semnav_interfaces/msg/SemanticState output
+    command_topic: str = "/cmd_vel"  # TwistStamped (AccelStamped in accel mode) output
+    ackermann_topic: str = ""  # also AckermannDriveStamped here in ackermann mode ("" off)
+    diagnostics_topic: str = "/diagnostics"  # diagnostic_msgs/DiagnosticArray output
+    action_name: str = "navigate_plan"  # semnav_interfaces/action/NavigatePlan server
+    scan_qos: str = "sensor_data"  # sensor_data (best effort) or reliable, for the LiDAR subscription
+    odom_qos: str = "sensor_data"  # the same, for odometry (best effort also hears reliable publishers)
+    qos_depth: int = 5  # messages queued per subscription
+    # --- frames (REP-105) and the sensor mount
+    base_frame: str = "base_link"  # body frame: x forward, y left (REP-103); commands are stamped in it
+    sensor_frame: str = ""  # LiDAR frame for the TF lookup ("" : the scan header's frame_id)
+    use_tf: bool = True  # look the mount up in TF (base_frame <- sensor frame); else the mount_* values
+    mount_x: float = 0.0  # m, sensor origin in base_frame (fallback when TF has no transform)
+    mount_y: float = 0.0  # m
+    mount_z: float = 0.0  # m (not used: heights are taken relative to the sensor)
+    mount_roll: float = 0.0  # rad, sensor orientation in base_frame (ZYX Euler angles)
+    mount_pitch: float = 0.0  # rad
+    mount_yaw: float = 0.0  # rad
+    # --- scan conversion
+    min_height: float = -0.3  # m, lowest point kept (relative to the sensor, levelled), point clouds only
+    max_height: float = 1.0  # m, highest point kept, point clouds only
     range_min: float = 0.1  # m, closest point kept (point clouds): blind zone, (0, 0, 0) no-return points
-    dt: float = 0.1  # s, control period: scans closer than 0.9 dt are skipped; a Twist is v + a dt
-    speed_max: float = 2.0  # m/s, Twist speed limit (the simulator's RobotConfig.speed_max)
-    turn_gain: float = 1.5  # 1/s, Twist angular.z per rad of heading error (heading follows travel)
-    odom_timeout: float = 0.5  # s, oldest odometry a scan may use; older: command zero
-    plan: str = ""  # plan file (JSON or YAML) the navigator executes
+    # --- models and plan
+    plan: str = ""  # plan file (JSON or YAML) to start at launch ("": wait for a navigate_plan goal)
+    model: str = ""  # perception: "" the shipped model, a model folder, or a classifier.onnx file
+    warmup_steps: int = 3  # navigator steps per landmark policy run at start-up (0: no warm-up)
+    # --- control
+    command_mode: str = "diff_drive"  # diff_drive, ackermann, holonomic or accel
+    dt: float = 0.1  # s, control period: scans stamped closer than 0.9 dt are skipped; v = v_odom + a dt
+    speed_max: float = 1.0  # m/s, forward speed limit (holonomic: speed limit)
+    reverse_speed_max: float = 0.0  # m/s, reverse speed limit (0: never reverses; turns instead)
+    omega_max: float = 1.5  # rad/s, yaw-rate limit
+    accel_max: float = 2.0  # m/s^2, accel mode: limit per axis
+    turn_gain: float = 1.5  # 1/s, yaw rate per rad of heading error (the robot turns to face its travel)
+    wheelbase: float = 0.5  # m, ackermann: front-to-rear axle distance
+    steering_max: float = 0.5  # rad, ackermann: steering-angle limit
+    creep_speed: float = 0.3  # m/s, ackermann: speed for a turn asked of a car that stands still
+    odom_timeout: float = 0.5  # s, farthest odometry stamp from a scan's; farther: stop
+    diagnostics_period: float = 1.0  # s (scan stamps) between diagnostics messages
+    latency_window: int = 100  # steps in the latency median and the noise share
 
     def __post_init__(self) -> None:
-        if self.input_type not in INPUT_TYPES:
-            raise ConfigError(f"input_type must be one of {', '.join(INPUT_TYPES)}, got {self.input_type!r}")
-        if self.command_type not in COMMAND_TYPES:
-            raise ConfigError(f"command_type must be one of {', '.join(COMMAND_TYPES)}, got {self.command_type!r}")
-        for name in ("dt", "speed_max", "odom_timeout"):
-            if not getattr(self, name) > 0:
-                raise ConfigError(f"{name} must be positive, got {getattr(self, name)}")
+        choices = {"input_type": INPUT_TYPES, "command_mode": COMMAND_MODES, "scan_qos": QOS_PROFILES,
+                   "odom_qos": QOS_PROFILES}
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ConfigError(f"{name} must be one of {', '.join(allowed)}, got {getattr(self, name)!r}")
+        for name in ("dt", "speed_max", "omega_max", "accel_max", "odom_timeout", "wheelbase", "steering_max",
+                     "diagnostics_period"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"{name} must be positive and finite, got {value}")
+        for name in ("reverse_speed_max", "turn_gain", "creep_speed"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{name} must be >= 0 and finite, got {value}")
+        if self.steering_max >= math.pi / 2:
+            raise ConfigError(f"steering_max must be below pi/2 rad, got {self.steering_max}")
+        for name in ("qos_depth", "latency_window"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.warmup_steps < 0:
+            raise ConfigError(f"warmup_steps must be >= 0, got {self.warmup_steps}")
         if not 0 <= self.range_min < 1.0:
             raise ConfigError(f"range_min must be in [0, 1) m, got {self.range_min}")
-        if self.turn_gain < 0:
-            raise ConfigError(f"turn_gain must be >= 0 1/s, got {self.turn_gain}")
         if self.max_height < self.min_height:
             raise ConfigError(f"max_height {self.max_height} m is below min_height {self.min_height} m")
 
@@ -74,6 +147,13 @@ class NodeParams:
         out = {}
         for name, value in values.items():
             default = getattr(cls, name)
+            if isinstance(default, bool):
+                if isinstance(value, str) and value.lower() in ("true", "false"):
+                    value = value.lower() == "true"
+                if not isinstance(value, (bool, np.bool_)):
+                    raise ConfigError(f"parameter {name} = {value!r} is not a bool")
+                out[name] = bool(value)
+                continue
             try:
                 out[name] = type(default)(value)
             except (TypeError, ValueError) as e:
@@ -84,8 +164,78 @@ class NodeParams:
         return asdict(self)
 
 
+def qos_settings(profile: str, depth: int) -> dict:
+    """The QoS policies of a named profile: `sensor_data` is rclpy's qos_profile_sensor_data
+    (best effort, volatile, keep last) at `depth`; `reliable` is the default profile's."""
+    if profile not in QOS_PROFILES:
+        raise ConfigError(f"QoS profile must be one of {', '.join(QOS_PROFILES)}, got {profile!r}")
+    return {"reliability": "best_effort" if profile == "sensor_data" else "reliable", "durability": "volatile",
+            "history": "keep_last", "depth": int(depth)}
+
+
+# --- the sensor mount ---------------------------------------------------------------------
+
+def rotation_matrix(q) -> np.ndarray:
+    """3x3 rotation of a unit quaternion with fields x, y, z, w (normalised here)."""
+    x, y, z, w = (float(q.x), float(q.y), float(q.z), float(q.w))
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    if not (math.isfinite(n) and n > 0):
+        raise SemnavError(f"quaternion ({x}, {y}, {z}, {w}) is not a rotation")
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+@dataclass(frozen=True)
+class Mount:
+    """Where the LiDAR sits on the robot: base_frame <- sensor frame, p_base = R p + t."""
+
+    rotation: np.ndarray  # (3, 3)
+    translation: np.ndarray  # (3,) m
+    source: str = "parameters"  # "tf" or "parameters"
+
+    @classmethod
+    def from_params(cls, p: NodeParams) -> "Mount":
+        cr, sr, cp, sp = math.cos(p.mount_roll), math.sin(p.mount_roll), math.cos(p.mount_pitch), math.sin(p.mount_pitch)
+        cy, sy = math.cos(p.mount_yaw), math.sin(p.mount_yaw)
+        rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
+        ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
+        rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
+        return cls(rz @ ry @ rx, np.array([p.mount_x, p.mount_y, p.mount_z]), "parameters")
+
+    @classmethod
+    def from_transform(cls, transform) -> "Mount":
+        """From a geometry_msgs/TransformStamped (what tf2's lookup_transform returns)."""
+        tf = transform.transform
+        t = np.array([float(tf.translation.x), float(tf.translation.y), float(tf.translation.z)])
+        if not np.isfinite(t).all():
+            raise SemnavError(f"TF mount translation {t} is not finite")
+        return cls(rotation_matrix(tf.rotation), t, "tf")
+
+    @property
+    def planar(self) -> tuple[float, float]:
+        """(yaw rad of the sensor's x axis in the base plane, +1 upright / -1 upside down)."""
+        r = self.rotation
+        return math.atan2(r[1, 0], r[0, 0]), (1.0 if r[2, 2] >= 0 else -1.0)
+
+    def points_to_base(self, points: np.ndarray) -> np.ndarray:
+        """Sensor-frame points (N, 3) rotated into base_frame and shifted by the mount's x, y;
+        heights stay relative to the sensor's origin, so the height band keeps its meaning."""
+        shift = np.array([self.translation[0], self.translation[1], 0.0])
+        return points @ self.rotation.T + shift
+
+
+IDENTITY_MOUNT = Mount(np.eye(3), np.zeros(3), "identity")
+
+
 class ScanConverter:
-    """LiDAR message -> ScanSpec scan, for the configured input type."""
+    """LiDAR message -> ScanSpec scan in the base frame, for the configured input type.
+
+    LaserScan: the mount's yaw is added to each beam's angle (and the angles mirrored for a
+    scanner mounted upside down); its x, y offset is not applied (a LaserScan's ranges are
+    from the sensor's origin; offsets of a few cm are far below the beams' 10 degrees).
+    Point clouds: every point is moved into the base frame (`Mount.points_to_base`)."""
 
     def __init__(self, params: NodeParams, spec: ScanSpec) -> None:
         self.params, self.spec = params, spec
@@ -93,12 +243,51 @@ class ScanConverter:
                                                           max_height=params.max_height, range_min=params.range_min)
                           if params.input_type != "laserscan" else None)
 
-    def __call__(self, msg) -> np.ndarray:
+    def __call__(self, msg, mount: Mount = IDENTITY_MOUNT) -> np.ndarray:
         if self.params.input_type == "laserscan":
-            return laserscan_to_scan(np.asarray(msg.ranges, dtype=np.float64), LaserScanGeometry.of_message(msg),
-                                     self.spec)[0]
-        points = pointcloud2_points(msg) if self.params.input_type == "pointcloud2" else livox_points(msg)
-        return pointcloud_to_scan(points, self.spec, self.cloud_cfg)
+            g = LaserScanGeometry.of_message(msg)
+            yaw, flip = mount.planar
+            g = LaserScanGeometry(yaw + flip * g.angle_min, flip * g.angle_increment, g.n_readings, g.range_min,
+                                  g.range_max)
+            scan = laserscan_to_scan(np.asarray(msg.ranges, dtype=np.float64), g, self.spec)[0]
+        else:
+            points = pointcloud2_points(msg) if self.params.input_type == "pointcloud2" else livox_points(msg)
+            if mount is not IDENTITY_MOUNT:
+                points = mount.points_to_base(points)
+            scan = pointcloud_to_scan(points, self.spec, self.cloud_cfg)
+        return self.spec.sanitize(scan)  # REP-117 values never pass: finite, in [0, range_max]
+
+
+# --- odometry ---------------------------------------------------------------------------
+
+class OdometryBuffer:
+    """The last few seconds of odometry by header stamp; `at(t)` interpolates (yaw unwrapped)
+    between the messages either side of a scan's stamp (`semnav.io.rosbag.interpolate_odometry`,
+    the rule `semnav ingest rosbag` uses), or None when the nearest is more than `timeout`
+    away or its values are not finite."""
+
+    def __init__(self, timeout: float, keep: float = 2.0) -> None:
+        self.timeout, self.keep = timeout, max(keep, 2 * timeout)
+        self.items: deque[tuple[float, np.ndarray]] = deque()
+
+    def add(self, msg) -> None:
+        t = stamp_seconds(msg.header)
+        x, y, yaw, vx, vy = odometry_state(msg)
+        if self.items and t < self.items[-1][0] - self.keep:
+            self.items.clear()  # time went backwards (a bag looped, a simulator reset)
+        self.items.append((t, np.array([x, y, yaw, vx, vy])))
+        while self.items and self.items[0][0] < t - self.keep:
+            self.items.popleft()
+
+    def at(self, t: float) -> tuple[float, np.ndarray] | None:
+        if not self.items:
+            return None
+        stamps = np.array([s for s, _ in self.items])
+        states = np.stack([v for _, v in self.items])
+        row = interpolate_odometry(np.array([t]), stamps, states, self.timeout)[0]
+        if not np.isfinite(row[2:]).all():
+            return None
+        return float(row[2]), row[3:5].copy()
 
 
 def odometry_yaw_velocity(msg) -> tuple[float, np.ndarray]:
@@ -107,103 +296,435 @@ def odometry_yaw_velocity(msg) -> tuple[float, np.ndarray]:
     return yaw, np.array([vx, vy])
 
 
-def behaviour_of(state: Any) -> str:
-    """The behaviour name in a navigator state (attribute or key `behaviour`, else `label`)."""
-    for key in ("behaviour", "label"):
-        if isinstance(state, dict) and key in state:
-            return str(state[key])
-        if hasattr(state, key):
-            return str(getattr(state, key))
-    raise SemnavError(f"navigator state {type(state).__name__} has no 'behaviour' field")
+# --- commands ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Command:
+    """One command, body frame (x forward, y left; REP-103). linear m/s (accel mode m/s^2),
+    angular rad/s; steering rad (ackermann mode, else 0)."""
+
+    linear: tuple[float, float, float]
+    angular: tuple[float, float, float]
+    steering: float = 0.0
+
+    @classmethod
+    def stop(cls) -> "Command":
+        return cls((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
+
+    def values(self) -> np.ndarray:
+        return np.array([*self.linear, *self.angular, self.steering], dtype=np.float64)
 
 
-def command(accel: np.ndarray, velocity: np.ndarray, yaw: float,
-            params: NodeParams) -> dict[str, tuple[float, float, float]]:
-    """The command message's fields, body frame (x forward, y left; REP-103):
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
-    accel: linear = the navigator's world-frame acceleration rotated into the body frame.
-    twist: linear = the velocity one control period ahead, v + a * dt, capped at
-    speed_max, in the body frame; angular.z = turn_gain * (heading of that velocity - yaw),
-    wrapped to (-pi, pi], so a robot whose heading follows its travel turns toward it
-    (zero below 5 cm/s, where the heading is undefined)."""
+
+def _clip(x: float, bound: float) -> float:
+    return float(min(max(x, -bound), bound))
+
+
+def desired_velocity(accel: np.ndarray, velocity: np.ndarray, yaw: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(world (2,), body (2,)) velocity one control period ahead: v + a dt."""
+    v = np.asarray(velocity, dtype=np.float64) + np.asarray(accel, dtype=np.float64) * dt
+    c, s = math.cos(yaw), math.sin(yaw)
+    return v, np.array([c * v[0] + s * v[1], -s * v[0] + c * v[1]])
+
+
+def heading_error(v_body: np.ndarray, reverse: bool) -> float:
+    """rad the robot must turn so that its x axis (its -x axis when reversing) points along
+    the desired body-frame velocity; 0 when that velocity is too slow to have a direction."""
+    if math.hypot(*v_body) < NO_HEADING_SPEED:
+        return 0.0
+    err = math.atan2(v_body[1], v_body[0])
+    return _wrap(err - math.pi) if reverse else err
+
+
+def planar_speed(v_body: np.ndarray, p: NodeParams) -> tuple[float, bool]:
+    """(forward speed m/s, reversing) for a base that moves only along its x axis: the desired
+    velocity's component along x, within [-reverse_speed_max, speed_max]; without reverse,
+    a velocity behind the robot gives 0 (it turns first)."""
+    along = float(v_body[0])
+    if along < 0 and p.reverse_speed_max > 0:
+        return max(along, -p.reverse_speed_max), True
+    return min(max(along, 0.0), p.speed_max), False
+
+
+def diff_drive_command(accel: np.ndarray, velocity: np.ndarray, yaw: float, p: NodeParams) -> Command:
+    """(v, omega) for a differential-drive base. v: the desired velocity v + a dt projected on
+    the robot's axis (`planar_speed`); omega = turn_gain * heading error, within omega_max.
+    A desired velocity across or behind the robot gives v = 0 and a turn on the spot."""
+    _, vb = desired_velocity(accel, velocity, yaw, p.dt)
+    v, reverse = planar_speed(vb, p)
+    omega = _clip(p.turn_gain * heading_error(vb, reverse), p.omega_max)
+    return Command((v, 0.0, 0.0), (0.0, 0.0, omega))
+
+
+def ackermann_command(accel: np.ndarray, velocity: np.ndarray, yaw: float, p: NodeParams) -> Command:
+    """(v, steering) for a car-like (Ackermann) base. v as `diff_drive_command`; the yaw rate
+    wanted, turn_gain * heading error, becomes the steering angle delta = atan(L omega / v)
+    (bicycle model, L the wheelbase), within steering_max. A car cannot turn on the spot:
+    when a turn is wanted and it would stand still, it creeps at creep_speed with the
+    steering of that turn. Twist angular.z is the yaw rate the car will then have, v tan(delta) / L."""
+    _, vb = desired_velocity(accel, velocity, yaw, p.dt)
+    v, reverse = planar_speed(vb, p)
+    err = heading_error(vb, reverse)
+    omega_wanted = _clip(p.turn_gain * err, p.omega_max)
+    if abs(v) < p.creep_speed and abs(err) > 1e-6 and math.hypot(*vb) >= NO_HEADING_SPEED:
+        v = -min(p.creep_speed, p.reverse_speed_max) if reverse else min(p.creep_speed, p.speed_max)
+    if abs(v) < 1e-9:
+        return Command.stop()
+    steering = _clip(math.atan(p.wheelbase * omega_wanted / v), p.steering_max)
+    return Command((v, 0.0, 0.0), (0.0, 0.0, v * math.tan(steering) / p.wheelbase), steering)
+
+
+def holonomic_command(accel: np.ndarray, velocity: np.ndarray, yaw: float, p: NodeParams) -> Command:
+    """(vx, vy, omega) for an omnidirectional base: v + a dt in the body frame, capped at
+    speed_max; omega = turn_gain * heading error (the robot turns to face its travel)."""
+    _, vb = desired_velocity(accel, velocity, yaw, p.dt)
+    speed = math.hypot(*vb)
+    if speed > p.speed_max:
+        vb = vb * (p.speed_max / speed)
+    omega = _clip(p.turn_gain * heading_error(vb, False), p.omega_max)
+    return Command((float(vb[0]), float(vb[1]), 0.0), (0.0, 0.0, omega))
+
+
+def accel_command(accel: np.ndarray, velocity: np.ndarray, yaw: float, p: NodeParams) -> Command:
+    """The navigator's world-frame acceleration in the body frame, each axis within accel_max."""
     a = np.asarray(accel, dtype=np.float64)
     c, s = math.cos(yaw), math.sin(yaw)
+    return Command((c * a[0] + s * a[1], -s * a[0] + c * a[1], 0.0), (0.0, 0.0, 0.0))
 
-    def to_body(v: np.ndarray) -> tuple[float, float]:
-        return float(c * v[0] + s * v[1]), float(-s * v[0] + c * v[1])
 
-    if params.command_type == "accel":
-        ax, ay = to_body(a)
-        return {"linear": (ax, ay, 0.0), "angular": (0.0, 0.0, 0.0)}
-    v = np.asarray(velocity, dtype=np.float64) + a * params.dt
-    speed = float(np.hypot(*v))
-    if speed > params.speed_max:
-        v = v * (params.speed_max / speed)
-        speed = params.speed_max
-    vx, vy = to_body(v)
-    turn = 0.0
-    if speed > 0.05:
-        err = (math.atan2(v[1], v[0]) - yaw + math.pi) % (2 * math.pi) - math.pi
-        turn = params.turn_gain * err
-    return {"linear": (vx, vy, 0.0), "angular": (0.0, 0.0, turn)}
+COMMANDS = {"diff_drive": diff_drive_command, "ackermann": ackermann_command, "holonomic": holonomic_command,
+            "accel": accel_command}
+
+
+def bounded(cmd: Command, p: NodeParams) -> Command:
+    """The command with every value finite and within the mode's limits: the last guard
+    before publishing. A non-finite value anywhere gives a stop."""
+    if not np.isfinite(cmd.values()).all():
+        return Command.stop()
+    if p.command_mode == "accel":
+        lin = tuple(_clip(x, p.accel_max) for x in cmd.linear[:2]) + (0.0,)
+        return Command(lin, (0.0, 0.0, 0.0))
+    vx, vy = cmd.linear[0], cmd.linear[1]
+    if p.command_mode == "holonomic":
+        speed = math.hypot(vx, vy)
+        if speed > p.speed_max:
+            vx, vy = vx * p.speed_max / speed, vy * p.speed_max / speed
+    else:  # a base that moves only along its x axis
+        vx, vy = min(max(vx, -p.reverse_speed_max), p.speed_max), 0.0
+    omega = _clip(cmd.angular[2], p.omega_max)
+    steering = _clip(cmd.steering, p.steering_max) if p.command_mode == "ackermann" else 0.0
+    return Command((float(vx), float(vy), 0.0), (0.0, 0.0, omega), steering)
+
+
+def command(accel: np.ndarray, velocity: np.ndarray, yaw: float, params: NodeParams) -> Command:
+    """The bounded command of the configured mode for the navigator's world-frame `accel`
+    (m/s^2), the odometry's world-frame `velocity` (m/s) and `yaw` (rad)."""
+    values = np.concatenate([np.ravel(accel), np.ravel(velocity), [yaw]]).astype(np.float64)
+    if values.shape != (5,) or not np.isfinite(values).all():
+        return Command.stop()
+    return bounded(COMMANDS[params.command_mode](accel, velocity, yaw, params), params)
+
+
+# --- the navigator behind the loop --------------------------------------------------------
+
+class RecordingClassifier:
+    """The navigator's classifier, passed through, keeping the last prediction: the node
+    reports the noise flag and cluster, which the navigator's state does not carry."""
+
+    def __init__(self, classifier) -> None:
+        self.inner = classifier
+        self.spec = getattr(classifier, "spec", None)
+        self.last = None
+
+    def predict(self, scans):
+        self.last = self.inner.predict(scans)
+        return self.last
+
+
+def plan_from_text(text: str):
+    """A Plan from the YAML or JSON text of a `semnav plan` file."""
+    import yaml
+
+    from semnav.maps.plan import PlanError, plan_from_dict
+
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise PlanError(f"plan cannot be parsed: {str(e).splitlines()[0]}") from None
+    return plan_from_dict(data)
+
+
+def warmup_plans() -> list:
+    """One single-step plan per landmark policy (bridge, building, intersection, and the
+    road <-> open space connector), so that warm-up runs every policy once."""
+    from semnav.maps.plan import Plan, PlanStep
+
+    return [Plan([PlanStep("road", goal, 0.0)]) for goal in ("approach_bridge", "along_building",
+                                                              "enter_intersection", "open_space")]
+
+
+def warm_scans(spec: ScanSpec, n: int, seed: int = 0) -> np.ndarray:
+    """Plausible scans for the warm-up: a corridor-like shape plus noise, with REP-117 values."""
+    rng = np.random.default_rng(seed)
+    a = spec.angles
+    base = np.minimum(spec.range_max, 4.0 / np.maximum(np.abs(np.sin(a)), 0.2))
+    scans = base[None] * rng.uniform(0.8, 1.2, (n, spec.n_beams))
+    scans[:, 0] = np.inf
+    scans[0, 1] = np.nan
+    return scans
 
 
 class NavigatorLoop:
-    """The node's logic without ROS: keep the latest odometry, and for each scan ask the
-    navigator for a command. While odometry is missing or older than odom_timeout the
-    navigator is not stepped (it would act on a stale yaw): the behaviour reads "unknown"
-    and the command is all zeros (a stop for a Twist; for an Accel, no change of speed,
-    so a controller downstream must time out on its own).
+    """The node's logic without ROS.
+
+    `on_odometry(msg)` buffers odometry by stamp; `on_scan(msg)` returns a `StepOutput` (or
+    None for a scan stamped sooner than 0.9 dt after the last one stepped: the navigator's
+    smoothing and watchdogs count steps of dt, so a 40 Hz scanner must not step it at 40 Hz).
+    Without a plan the status is "idle", without odometry within odom_timeout of the scan's
+    stamp "waiting"; both publish a stop and do not step the navigator (it would act on a
+    stale yaw). In accel mode a stop is zero acceleration: a controller downstream must time
+    out on its own.
     """
 
-    def __init__(self, navigator, params: NodeParams, spec: ScanSpec = ScanSpec()) -> None:
-        self.navigator, self.params = navigator, params
-        self.convert = ScanConverter(params, spec)
-        self.odom: tuple[float, float, np.ndarray] | None = None  # (time s, yaw, velocity)
-        self.last_step: float | None = None  # s, time of the last scan handled
+    def __init__(self, navigator, params: NodeParams, spec: ScanSpec | None = None) -> None:
+        self.params = params
+        self.navigator = navigator
+        self.recorder = RecordingClassifier(navigator.classifier) if hasattr(navigator, "classifier") else None
+        if self.recorder is not None:
+            navigator.classifier = self.recorder
+        self.spec = spec or getattr(navigator, "spec", None) or ScanSpec()
+        self.convert = ScanConverter(params, self.spec)
+        self.odom = OdometryBuffer(params.odom_timeout)
+        self.last_step: float | None = None  # s, stamp of the last scan stepped
+        self.plan = None
+        self.latency: deque[float] = deque(maxlen=params.latency_window)  # s per step (wall clock)
+        self.noise: deque[bool] = deque(maxlen=params.latency_window)
+        self.first_latency: float | None = None
+        self.last: StepOutput | None = None
+        self.errors = 0
 
-    def on_odometry(self, msg, now: float) -> None:
-        yaw, vel = odometry_yaw_velocity(msg)
-        self.odom = (now, yaw, vel)
+    # --- plan -----------------------------------------------------------------------------
+    def start_plan(self, plan) -> None:
+        """Reset the navigator to `plan` (a semnav Plan) and drive it from the next scan."""
+        self.navigator.reset(None, plan)
+        self.plan = plan
+        self.last = None
 
-    def on_scan(self, msg, now: float) -> tuple[str, dict] | None:
-        """(behaviour, command fields) to publish for this scan, or None for a scan that
-        came sooner than 0.9 dt after the last one stepped: the navigator's smoothing and
-        watchdogs count steps of dt, so a 40 Hz scanner must not step it at 40 Hz."""
-        if self.last_step is not None and now - self.last_step < MIN_STEP_SHARE * self.params.dt:
+    def stop_plan(self) -> None:
+        self.plan = None
+
+    def warm_up(self) -> dict:
+        """Run every model once before the first real scan (numba kernels, the classifier,
+        each landmark policy and the safety filter), then restore the navigator: it is reset
+        to the plan, or left for the first navigate_plan goal. Returns the wall time per
+        warm-up step (s)."""
+        times = []
+        if self.params.warmup_steps == 0:
+            return {"steps": 0}
+        scans = warm_scans(self.spec, self.params.warmup_steps)
+        for plan in warmup_plans():
+            self.navigator.reset(None, plan)
+            for scan in scans:
+                t0 = time.perf_counter()
+                self.navigator.step(self.spec.sanitize(scan), 0.0, np.array([0.5, 0.0]))
+                command(np.zeros(2), np.array([0.5, 0.0]), 0.0, self.params)
+                times.append(time.perf_counter() - t0)
+        if self.plan is not None:
+            self.navigator.reset(None, self.plan)
+        return {"steps": len(times), "first_s": times[0], "last_s": times[-1]}
+
+    # --- callbacks --------------------------------------------------------------------------
+    def on_odometry(self, msg) -> None:
+        self.odom.add(msg)
+
+    def on_scan(self, msg, mount: Mount = IDENTITY_MOUNT) -> "StepOutput | None":
+        t0 = time.perf_counter()
+        stamp = stamp_seconds(msg.header)
+        if self.last_step is not None and stamp >= self.last_step - 1.0 \
+                and stamp - self.last_step < MIN_STEP_SHARE * self.params.dt:
+            return None  # too soon (a stamp more than 1 s in the past: time restarted, step)
+        self.last_step = stamp
+        scan = self.convert(msg, mount)
+        odom = self.odom.at(stamp)
+        state: dict[str, Any] = {"behaviour": "unknown", "raw_behaviour": "unknown", "confidence": 0.0,
+                                 "noise": False, "cluster": -1, "plan_step": 0,
+                                 "plan_length": len(self.plan) if self.plan is not None else 0, "start": "",
+                                 "goal": "", "bearing": 0.0, "policy": "", "reason": ""}
+        cmd = Command.stop()
+        if self.plan is None:
+            state["status"] = "idle"
+        elif odom is None:
+            state["status"] = "waiting"
+            state["reason"] = f"no odometry within {self.params.odom_timeout} s of the scan"
+        else:
+            yaw, vel = odom
+            try:
+                accel, nav_state = self.navigator.step(scan, yaw, vel)
+            except (SemnavError, ValueError, FloatingPointError) as e:
+                self.errors += 1
+                state.update(status="failed", reason=f"navigator step failed: {e}")
+            else:
+                state.update(state_fields(nav_state))
+                pred = self.recorder.last if self.recorder is not None else None
+                if pred is not None:
+                    state["noise"], state["cluster"] = bool(pred.noise), int(pred.cluster)
+                    self.noise.append(bool(pred.noise))
+                cmd = command(accel, vel, yaw, self.params)
+        dt = time.perf_counter() - t0
+        if state["status"] not in ("idle", "waiting"):
+            if self.first_latency is None:
+                self.first_latency = dt
+            self.latency.append(dt)
+        self.last = StepOutput(stamp, state, cmd, dt)
+        return self.last
+
+    # --- reports ----------------------------------------------------------------------------
+    def feedback(self) -> dict:
+        """navigate_plan feedback: behaviour, plan step and confidence of the last step."""
+        s = self.last.state if self.last is not None else {"behaviour": "unknown", "plan_step": 0,
+                                                           "confidence": 0.0}
+        return {"behaviour": s["behaviour"], "plan_step": int(s["plan_step"]), "confidence": float(s["confidence"])}
+
+    def outcome(self) -> dict | None:
+        """navigate_plan result once the plan has ended (done or failed), else None."""
+        if self.last is None or self.last.state["status"] not in ("done", "failed"):
             return None
-        self.last_step = now
-        scan = self.convert(msg)
-        if self.odom is None or now - self.odom[0] > self.params.odom_timeout:
-            return "unknown", {"linear": (0.0, 0.0, 0.0), "angular": (0.0, 0.0, 0.0)}
-        _, yaw, vel = self.odom
-        accel, state = self.navigator.step(scan, yaw, vel)
-        return behaviour_of(state), command(accel, vel, yaw, self.params)
+        s = self.last.state
+        return {"done": s["status"] == "done", "status": s["status"], "reason": s["reason"],
+                "steps_completed": int(s["plan_step"]) + (1 if s["status"] == "done" else 0)}
+
+    def diagnostics(self) -> dict:
+        """level (0 OK, 1 WARN, 2 ERROR as diagnostic_msgs/DiagnosticStatus), message and
+        key-value pairs: latency of the last step and the median over latency_window, the
+        first step's, the share of noise scans, the behaviour and status."""
+        lat = np.array(self.latency) if self.latency else np.zeros(1)
+        noise = float(np.mean(self.noise)) if self.noise else 0.0
+        s = self.last.state if self.last is not None else {"status": "idle", "behaviour": "unknown", "reason": ""}
+        level, message = 0, f"{s['status']}: {s['behaviour']}"
+        if s["status"] == "failed":
+            level, message = 2, f"failed: {s['reason']}"
+        elif s["status"] == "waiting" or noise > 0.5 or float(lat[-1]) > self.params.dt:
+            level = 1
+            message += "; " + ("waiting for odometry" if s["status"] == "waiting" else
+                               f"noise share {noise:.0%}" if noise > 0.5 else
+                               f"step took {float(lat[-1]) * 1e3:.0f} ms > dt")
+        values = {"step_latency_ms": float(lat[-1]) * 1e3, "step_latency_median_ms": float(np.median(lat)) * 1e3,
+                  "first_step_latency_ms": (self.first_latency or 0.0) * 1e3, "noise_share": noise,
+                  "behaviour": s["behaviour"], "status": s["status"], "errors": self.errors}
+        return {"level": level, "message": message, "values": values}
+
+
+@dataclass(frozen=True)
+class StepOutput:
+    """What one scan makes the node publish: the scan's stamp (s), the SemanticState fields
+    (status by name), the bounded command and the step's wall time (s)."""
+
+    stamp: float
+    state: dict
+    command: Command
+    latency: float
+
+
+def state_fields(state: Any) -> dict:
+    """SemanticState fields of a NavigatorState (or a dict / object with `behaviour`)."""
+    def get(key, default):
+        if isinstance(state, dict):
+            return state.get(key, default)
+        return getattr(state, key, default)
+
+    behaviour = get("behaviour", None)
+    if behaviour is None:
+        behaviour = get("label", None)
+    if behaviour is None:
+        raise SemnavError(f"navigator state {type(state).__name__} has no 'behaviour' field")
+    status = get("status", "running")
+    status = str(getattr(status, "value", status))
+    if status not in STATUS:
+        raise SemnavError(f"navigator status {status!r} is not one of {', '.join(STATUS)}")
+    confidence = float(get("confidence", 0.0))
+    bearing = float(get("bearing", 0.0))
+    return {"behaviour": str(behaviour), "raw_behaviour": str(get("raw_behaviour", behaviour)),
+            "confidence": confidence if math.isfinite(confidence) else 0.0, "plan_step": int(get("subgoal", 0)),
+            "start": str(get("start", "")), "goal": str(get("goal", "")),
+            "bearing": bearing if math.isfinite(bearing) else 0.0, "policy": str(get("policy", "")),
+            "status": status, "reason": str(get("reason", ""))}
+
+
+def behaviour_of(state: Any) -> str:
+    """The behaviour name in a navigator state (attribute or key `behaviour`, else `label`)."""
+    return state_fields(state)["behaviour"]
+
+
+# --- construction -------------------------------------------------------------------------
+
+def load_classifier(model: str):
+    """The perception model of the `model` parameter: "" the shipped one, a folder, or a
+    classifier.onnx file (`semnav export onnx`; then only onnxruntime runs perception)."""
+    from pathlib import Path
+
+    from semnav.perception.classifier import BehaviorClassifier
+
+    if not model:
+        return None
+    path = Path(model)
+    if path.suffix == ".onnx":
+        from semnav.io.export import OnnxClassifier
+
+        if not path.is_file():
+            raise ConfigError(f"model {path} does not exist (write one with `semnav export onnx`)")
+        return OnnxClassifier(path)
+    return BehaviorClassifier.load(path)
 
 
 def make_navigator(params: NodeParams):
-    """The semantic Navigator on the shipped perception model and landmark policies, reset
-    to the plan in `params.plan` (a `semnav plan` file, JSON or YAML)."""
-    if not params.plan:
-        raise ConfigError("set the 'plan' parameter to a plan file (JSON or YAML, as `semnav plan` writes)")
+    """The semantic Navigator on the shipped landmark policies and the perception model of
+    `params.model`; reset to `params.plan` when one is set (else it waits for a goal)."""
     try:
         from semnav.maps.plan import load_plan
         from semnav.nav.navigator import SemanticNavigator
     except ImportError as e:
         raise SemnavError(f"the semantic navigator is not available in this semnav: {e}") from e
-    plan = load_plan(params.plan)
+    plan = load_plan(params.plan) if params.plan else None
     navigator = SemanticNavigator.from_defaults()
-    # The node starts facing wherever the robot faces; the navigator needs no start yaw.
-    navigator.reset(None, plan)
-    return navigator
+    classifier = load_classifier(params.model)
+    if classifier is not None:
+        navigator.classifier = classifier
+    return navigator, plan
 
 
-def make_node(navigator=None, node_name: str = "semnav"):
-    """The rclpy Node; `navigator` defaults to `make_navigator(params)`."""
+def make_loop(params: NodeParams, navigator=None, plan=None) -> NavigatorLoop:
+    """The loop the node runs, warmed up, with its plan started (when there is one)."""
+    if navigator is None:
+        navigator, plan = make_navigator(params)
+    loop = NavigatorLoop(navigator, params)
+    if plan is not None:
+        loop.plan = plan
+    loop.warm_up()
+    if plan is not None:
+        loop.start_plan(plan)
+    return loop
+
+
+def make_node(navigator=None, node_name: str = "semnav", plan=None):
+    """The rclpy Node; `navigator` (and `plan`) default to `make_navigator(params)`."""
     import rclpy.node
-    from geometry_msgs.msg import Accel, Twist
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from geometry_msgs.msg import AccelStamped, TwistStamped
     from nav_msgs.msg import Odometry
-    from std_msgs.msg import String
+    from rclpy.action import ActionServer, CancelResponse, GoalResponse
+    from rclpy.callback_groups import ReentrantCallbackGroup
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from semnav_interfaces.action import NavigatePlan
+    from semnav_interfaces.msg import SemanticState
+
+    def qos(profile: str, depth: int) -> QoSProfile:
+        s = qos_settings(profile, depth)
+        return QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT if s["reliability"] == "best_effort"
+                          else ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
+                          history=HistoryPolicy.KEEP_LAST, depth=s["depth"])
 
     class SemnavNode(rclpy.node.Node):
         def __init__(self) -> None:
@@ -212,54 +733,184 @@ def make_node(navigator=None, node_name: str = "semnav"):
             for f in fields(NodeParams):
                 self.declare_parameter(f.name, getattr(defaults, f.name))
             values = {f.name: self.get_parameter(f.name).value for f in fields(NodeParams)}
-            self.params = NodeParams.from_parameters(values)
-            self.loop = NavigatorLoop(navigator if navigator is not None else make_navigator(self.params),
-                                      self.params)
+            self.params = p = NodeParams.from_parameters(values)
+            t0 = time.perf_counter()
+            self.loop = make_loop(p, navigator, plan)
+            self.get_logger().info(f"semnav: models loaded and warmed up in {time.perf_counter() - t0:.1f} s; "
+                                   f"{'plan ' + p.plan if self.loop.plan is not None else 'waiting for a goal'}")
             msg_type = {"pointcloud2": "sensor_msgs.msg:PointCloud2", "laserscan": "sensor_msgs.msg:LaserScan",
-                        "livox": "livox_ros_driver2.msg:CustomMsg"}[self.params.input_type]
+                        "livox": "livox_ros_driver2.msg:CustomMsg"}[p.input_type]
             module, name = msg_type.split(":")
             lidar_cls = getattr(__import__(module, fromlist=[name]), name)
-            self.cmd_cls = Twist if self.params.command_type == "twist" else Accel
-            self.pub_behaviour = self.create_publisher(String, self.params.behaviour_topic, 10)
-            self.pub_cmd = self.create_publisher(self.cmd_cls, self.params.command_topic, 10)
-            self.create_subscription(Odometry, self.params.odom_topic, self._odom, 20)
-            self.create_subscription(lidar_cls, self.params.lidar_topic, self._scan, 5)
+            self.cmd_cls = AccelStamped if p.command_mode == "accel" else TwistStamped
+            self.pub_state = self.create_publisher(SemanticState, p.state_topic, 10)
+            self.pub_cmd = self.create_publisher(self.cmd_cls, p.command_topic, 10)
+            self.pub_diag = self.create_publisher(DiagnosticArray, p.diagnostics_topic, 10)
+            self.pub_ackermann = None
+            if p.command_mode == "ackermann" and p.ackermann_topic:
+                from ackermann_msgs.msg import AckermannDriveStamped
 
-        def _now(self) -> float:
-            return self.get_clock().now().nanoseconds * 1e-9
+                self.ackermann_cls = AckermannDriveStamped
+                self.pub_ackermann = self.create_publisher(AckermannDriveStamped, p.ackermann_topic, 10)
+            self.diag_cls = (DiagnosticArray, DiagnosticStatus, KeyValue)
+            self.state_cls = SemanticState
+            self.mount = Mount.from_params(p)
+            self.tf_buffer = None
+            if p.use_tf:
+                from tf2_ros import Buffer, TransformListener
 
+                self.tf_buffer = Buffer()
+                self.tf_listener = TransformListener(self.tf_buffer, self)
+            self.mount_from_tf = False
+            self.last_diag = -math.inf
+            self.create_subscription(Odometry, p.odom_topic, self._odom, qos(p.odom_qos, p.qos_depth))
+            self.create_subscription(lidar_cls, p.lidar_topic, self._scan, qos(p.scan_qos, p.qos_depth))
+            self.goal_active = False
+            self.action = ActionServer(self, NavigatePlan, p.action_name, execute_callback=self._execute,
+                                       goal_callback=self._goal, cancel_callback=lambda _: CancelResponse.ACCEPT,
+                                       callback_group=ReentrantCallbackGroup())
+            self._goal_response = GoalResponse
+
+        # --- inputs
         def _odom(self, msg) -> None:
-            self.loop.on_odometry(msg, self._now())
+            self.loop.on_odometry(msg)
+
+        def _sensor_mount(self, msg) -> Mount:
+            """base_frame <- scan frame from TF once it is there (looked up until found; a
+            mount does not move), else the mount_* parameters."""
+            if self.tf_buffer is None or self.mount_from_tf:
+                return self.mount
+            frame = self.params.sensor_frame or msg.header.frame_id
+            if not frame or frame == self.params.base_frame:
+                return self.mount
+            try:
+                from rclpy.time import Time
+
+                tf = self.tf_buffer.lookup_transform(self.params.base_frame, frame, Time())
+                self.mount, self.mount_from_tf = Mount.from_transform(tf), True
+                self.get_logger().info(f"semnav: sensor mount {self.params.base_frame} <- {frame} from TF")
+            except Exception as e:  # tf2 raises several unrelated types; the fallback covers them all
+                self.get_logger().warning(f"semnav: no TF {self.params.base_frame} <- {frame} yet ({e}); "
+                                          f"using the mount_* parameters", throttle_duration_sec=5.0)
+            return self.mount
 
         def _scan(self, msg) -> None:
             try:
-                out = self.loop.on_scan(msg, self._now())
+                out = self.loop.on_scan(msg, self._sensor_mount(msg))
             except SemnavError as e:
                 self.get_logger().error(str(e))
+                self._publish_command(msg.header, Command.stop())
                 return
             if out is None:
                 return
-            behaviour, cmd = out
-            self.pub_behaviour.publish(String(data=behaviour))
-            out = self.cmd_cls()
-            out.linear.x, out.linear.y, out.linear.z = cmd["linear"]
-            out.angular.x, out.angular.y, out.angular.z = cmd["angular"]
-            self.pub_cmd.publish(out)
+            self._publish_state(msg.header, out.state)
+            self._publish_command(msg.header, out.command)
+            if out.stamp - self.last_diag >= self.params.diagnostics_period or out.stamp < self.last_diag:
+                self.last_diag = out.stamp
+                self._publish_diagnostics(msg.header)
+
+        # --- outputs
+        def _publish_state(self, header, state: dict) -> None:
+            m = self.state_cls()
+            m.header.stamp, m.header.frame_id = header.stamp, self.params.base_frame
+            for key, value in state.items():
+                setattr(m, key, STATUS[value] if key == "status" else value)
+            self.pub_state.publish(m)
+
+        def _publish_command(self, header, cmd: Command) -> None:
+            m = self.cmd_cls()
+            m.header.stamp, m.header.frame_id = header.stamp, self.params.base_frame
+            body = m.accel if self.params.command_mode == "accel" else m.twist
+            body.linear.x, body.linear.y, body.linear.z = cmd.linear
+            body.angular.x, body.angular.y, body.angular.z = cmd.angular
+            self.pub_cmd.publish(m)
+            if self.pub_ackermann is not None:
+                a = self.ackermann_cls()
+                a.header.stamp, a.header.frame_id = header.stamp, self.params.base_frame
+                a.drive.speed, a.drive.steering_angle = float(cmd.linear[0]), float(cmd.steering)
+                self.pub_ackermann.publish(a)
+
+        def _publish_diagnostics(self, header) -> None:
+            DiagnosticArray, DiagnosticStatus, KeyValue = self.diag_cls
+            d = self.loop.diagnostics()
+            status = DiagnosticStatus()
+            status.level = bytes([d["level"]]) if isinstance(DiagnosticStatus().level, bytes) else d["level"]
+            status.name, status.message, status.hardware_id = "semnav: navigator", d["message"], self.get_name()
+            status.values = [KeyValue(key=k, value=f"{v:.3f}" if isinstance(v, float) else str(v))
+                             for k, v in d["values"].items()]
+            array = DiagnosticArray()
+            array.header.stamp = header.stamp
+            array.status = [status]
+            self.pub_diag.publish(array)
+
+        # --- the navigate_plan action
+        def _goal(self, goal_request):
+            return self._goal_response.REJECT if self.goal_active else self._goal_response.ACCEPT
+
+        def _execute(self, goal_handle):
+            return execute_plan_goal(self.loop, goal_handle, NavigatePlan, self.params.dt, self)
 
     return SemnavNode()
 
 
+def execute_plan_goal(loop: NavigatorLoop, goal_handle, action_type, period: float, node, sleep=time.sleep):
+    """The navigate_plan action's body: start the goal's plan (its text, else its file), then
+    every `period` s send feedback until the plan is done or failed, or the goal is
+    cancelled; returns the Result. `node.goal_active` guards against a second goal."""
+    from semnav.maps.plan import PlanError, load_plan
+
+    result = action_type.Result()
+    node.goal_active = True
+    try:
+        goal = goal_handle.request
+        try:
+            plan = plan_from_text(goal.plan_yaml) if goal.plan_yaml else load_plan(goal.plan_file)
+        except (PlanError, SemnavError) as e:
+            goal_handle.abort()
+            result.done, result.status, result.reason = False, "failed", f"bad plan: {e}"
+            return result
+        loop.start_plan(plan)
+        while True:
+            if goal_handle.is_cancel_requested:
+                loop.stop_plan()
+                goal_handle.canceled()
+                result.done, result.status, result.reason = False, "canceled", "goal canceled"
+                return result
+            outcome = loop.outcome()
+            if outcome is not None:
+                result.done, result.status, result.reason = outcome["done"], outcome["status"], outcome["reason"]
+                result.steps_completed = outcome["steps_completed"]
+                (goal_handle.succeed if outcome["done"] else goal_handle.abort)()
+                loop.stop_plan()
+                return result
+            fb = action_type.Feedback()
+            f = loop.feedback()
+            fb.behaviour, fb.plan_step, fb.confidence = f["behaviour"], f["plan_step"], f["confidence"]
+            goal_handle.publish_feedback(fb)
+            sleep(period)
+    finally:
+        node.goal_active = False
+
+
 def main(args: list[str] | None = None) -> None:  # pragma: no cover - needs rclpy
-    """Entry point: `python -m semnav.io.ros2_node --ros-args -p plan:=FILE ...`."""
+    """Entry point: `ros2 run semnav_ros navigator --ros-args --params-file params.yaml`
+    (or `python -m semnav.io.ros2_node --ros-args ...`)."""
     try:
         import rclpy
+        from rclpy.executors import MultiThreadedExecutor
     except ImportError as e:
         raise SystemExit("semnav ROS 2 node: rclpy is not importable; source your ROS 2 setup.bash "
                          "(see docs/ROS2.md)") from e
     rclpy.init(args=args)
-    node = make_node()
     try:
-        rclpy.spin(node)
+        node = make_node()
+    except SemnavError as e:
+        rclpy.shutdown()
+        raise SystemExit(f"semnav ROS 2 node: {e}") from e
+    executor = MultiThreadedExecutor(num_threads=2)  # the action's loop beside the scan callbacks
+    executor.add_node(node)
+    try:
+        executor.spin()
     except KeyboardInterrupt:
         pass
     finally:
