@@ -12,18 +12,27 @@ from shapely import affinity
 from semnav.errors import ConfigError
 from semnav.world.builder import BridgeSpec, BuildingSpec, FieldSpec, RoadGraph, RoadSpec, build_world
 from semnav.world.model import Field, Hazard, Landmark, Obstacle, Region, World, valid_polygons
+from semnav.world.validate import repair_world
 
 SCENARIOS = ("bridge", "building", "intersection")
+MAX_DRAWS = 5  # draws of a scenario before giving up (none has needed a second one)
 
 
 def make_scenario(kind: str, seed: int) -> World:
     """A randomised one-landmark world: `bridge`, `building` or `intersection`."""
     if kind not in SCENARIOS:
         raise ConfigError(f"unknown scenario {kind!r}; expected one of {', '.join(SCENARIOS)}")
-    rng = np.random.default_rng(seed)
-    graph = {"bridge": _bridge, "building": _building, "intersection": _intersection}[kind](rng)
-    world = build_world(graph, name=f"{kind}-{seed}", seed=seed, rng=rng)
-    return rotate_world(world, rng.uniform(0, 2 * np.pi))
+    # Issue 17: repaired (snapped to a millimetre grid) where the overlay fails, redrawn from
+    # the next stream of the seed should that not help; a valid scenario is returned as drawn.
+    for attempt in range(MAX_DRAWS):
+        rng = np.random.default_rng([seed, attempt] if attempt else seed)
+        graph = {"bridge": _bridge, "building": _building, "intersection": _intersection}[kind](rng)
+        world = build_world(graph, name=f"{kind}-{seed}", seed=seed, rng=rng)
+        try:
+            return repair_world(rotate_world(world, rng.uniform(0, 2 * np.pi)))[0]
+        except ValueError:
+            continue
+    raise RuntimeError(f"scenario {kind} seed {seed}: {MAX_DRAWS} draws gave no valid geometry")  # a bug, not input
 
 
 def _open_field(rng: np.random.Generator, node: int) -> FieldSpec:

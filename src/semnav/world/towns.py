@@ -24,6 +24,9 @@ from semnav.errors import ConfigError
 from semnav.world.builder import (ARM_LENGTH, BRIDGE_END_LENGTH, BridgeSpec, BuildingSpec, FieldSpec, RoadGraph,
                                   RoadSpec, build_world)
 from semnav.world.model import World
+from semnav.world.validate import repair_world
+
+MAX_DRAWS = 5  # draws of a town before giving up (none has needed a second one)
 
 
 @dataclass(frozen=True)
@@ -73,10 +76,18 @@ def make_town(name: str, seed: int = 0) -> World:
     """The town `name` (suburban, urban, rural, or the randomised `varied`) generated from `seed`."""
     if name not in TOWNS:
         raise ConfigError(f"unknown town {name!r}; expected one of {', '.join(TOWNS)}")
-    rng = np.random.default_rng([seed, TOWNS.index(name)])
-    style = varied_style(rng) if name == RANDOMISED_TOWN else TOWN_STYLES[name]
-    graph = _grid_graph(style, rng)
-    return build_world(graph, name=name, seed=seed, rng=rng)
+    # Issue 17: a drawn town whose geometry the overlay cannot handle is repaired (snapped to
+    # a millimetre grid), or, should that fail, redrawn from the next stream of the seed;
+    # a town without problems is returned exactly as drawn.
+    for attempt in range(MAX_DRAWS):
+        rng = np.random.default_rng([seed, TOWNS.index(name)] + ([attempt] if attempt else []))
+        style = varied_style(rng) if name == RANDOMISED_TOWN else TOWN_STYLES[name]
+        graph = _grid_graph(style, rng)
+        try:
+            return repair_world(build_world(graph, name=name, seed=seed, rng=rng))[0]
+        except ValueError:
+            continue
+    raise RuntimeError(f"town {name} seed {seed}: {MAX_DRAWS} draws gave no valid geometry")  # a bug, not input
 
 
 def _grid_graph(style: TownStyle, rng: np.random.Generator) -> RoadGraph:
