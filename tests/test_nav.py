@@ -1,4 +1,4 @@
-"""The mission judge, the runner (with scripted methods) and the waypoint baseline."""
+"""The mission runner (with scripted methods) and the waypoint baseline; the judge is in tests/experiments."""
 
 from __future__ import annotations
 
@@ -11,15 +11,12 @@ from semnav.maps.missions import sample_missions
 from semnav.maps.overhead import OverheadMap
 from semnav.nav.baseline import PurePursuitConfig, WaypointBaseline, smooth_path
 from semnav.nav.method import Method, Observation, Status
-from semnav.nav.mission import behaviour_runs, judge, passed_in_order, run_missions, success_rate
+from semnav.nav.mission import run_missions, success_rate
 from semnav.sensors.raycast import RayCaster
 from semnav.sensors.scan import ScanSpec
 from semnav.sim.dynamics import RobotConfig
-from semnav.vocabulary import BEHAVIOUR_ID
 from semnav.world.towns import make_town
 
-B = BEHAVIOUR_ID
-BRIDGE = ["approach_bridge", "on_bridge", "exit_bridge", "road"]
 
 
 @pytest.fixture(scope="module")
@@ -35,30 +32,6 @@ def omap(world):
 @pytest.fixture(scope="module")
 def missions(world, omap):
     return sample_missions(world, "short", 6, seed=2, omap=omap)
-
-
-def _seq(*names, repeat=3):
-    return np.repeat([B[n] for n in names], repeat)
-
-
-def test_judge_by_ground_truth():
-    ok = _seq("approach_bridge", "on_bridge", "exit_bridge", "road")
-    assert judge(BRIDGE, ok, False, False, Status.DONE, False) == (True, "success", "", 4)
-    # detours through other behaviours are allowed, skipping one is not
-    detour = _seq("approach_bridge", "road", "approach_bridge", "on_bridge", "exit_bridge", "road")
-    assert judge(BRIDGE, detour, False, False, Status.DONE, False)[0]
-    skipped = _seq("approach_bridge", "exit_bridge", "road")
-    assert judge(BRIDGE, skipped, False, False, Status.DONE, False)[1:] == (
-        "wrong_behaviour", "never reached on_bridge (step 1 of the plan)", 1)
-    # the method's claim counts for nothing: it said done, but stopped on the deck
-    short = _seq("approach_bridge", "on_bridge", "exit_bridge", "road", "exit_bridge")
-    assert judge(BRIDGE, short, False, False, Status.DONE, False)[1] == "wrong_behaviour"
-    assert judge(BRIDGE, ok, True, True, Status.DONE, False)[1] == "collision"
-    assert judge(BRIDGE, ok, False, True, Status.DONE, False)[1] == "hazard"
-    assert judge(BRIDGE, ok, False, False, Status.RUNNING, True)[1] == "timeout"
-    assert judge(BRIDGE, ok, False, False, Status.FAILED, False)[1] == "method_failed"
-    assert behaviour_runs(np.array([1, 1, 2, 2, 1])) == [1, 2, 1]
-    assert passed_in_order([1, 2, 3], np.array([1, 3, 2, 2, 1])) == 2
 
 
 class _Straight:
@@ -108,7 +81,8 @@ def test_runner_judges_scripted_methods(world, omap, missions):
             assert world.in_hazard(last, RobotConfig().radius)[0]
     assert any(r.reason == "collision" for r in res)
     lies = run_missions(world, missions, _Liar, omap=omap, progress=False)
-    assert all(r.reason == "wrong_behaviour" and r.duration == 0.0 for r in lies)
+    # said done at the start: still in the route's first region
+    assert all(r.reason == "stopped_short" and r.duration == 0.0 and r.visited == 1 for r in lies)
 
 
 def test_baseline_succeeds_undistorted_and_degrades(world, omap, missions):
@@ -117,6 +91,7 @@ def test_baseline_succeeds_undistorted_and_degrades(world, omap, missions):
     for r in clean:
         assert r.events[-1][1:] == ("status", "done")
         assert np.linalg.norm(r.trajectory[-1, :2] - np.array(r.mission.goal)) < 1.0
+        assert r.final_segment == r.mission.route[-1] and r.visited == len(r.mission.route) and r.label_success
     bent = run_missions(world, missions, WaypointBaseline, parse_distortions("rotation:45"), omap=omap, progress=False)
     assert success_rate(bent) <= 0.5
     assert all(r.given_plan.behaviours == r.mission.plan.behaviours for r in bent)

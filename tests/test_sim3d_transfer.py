@@ -84,14 +84,15 @@ def test_car_crosses_a_bridge_with_the_baseline(bridge_case):
     """The waypoint baseline on the true map drives the car over the bridge: every plan
     behaviour in order, no collision, no water, judged by ground truth."""
     sim, omap, mission = bridge_case
-    r = run_mission_3d(sim, mission, baseline_method(), omap, mission.plan, distortion="none")
+    r = run_mission_3d(sim, omap, mission, baseline_method(), omap, mission.plan, distortion="none")
     assert r["success"], r
-    assert r["passed"] == r["plan_length"] == 4 and r["distortion"] == "none"
+    assert r["visited"] == r["route_length"] == 4 and r["distortion"] == "none"
+    assert r["final_segment"] == mission.route[-1] and r["label_success"]
 
 
 def test_driving_blind_ends_in_a_collision(bridge_case):
     sim, omap, mission = bridge_case
-    r = run_mission_3d(sim, mission, _Ram(), omap, mission.plan)
+    r = run_mission_3d(sim, omap, mission, _Ram(), omap, mission.plan)
     assert not r["success"] and r["reason"] in ("collision", "hazard")
     assert r["duration_s"] < mission.time_limit
 
@@ -103,8 +104,8 @@ def test_lockstep_batch_equals_one_by_one(bridge_case):
     missions = sample_missions(world, "short", 2, seed=1, cfg=MissionConfig(start_clearance=CAR_START_CLEARANCE),
                                omap=omap)
     given = [(omap, m.plan) for m in missions]
-    together = run_missions_3d(sim, missions, [_Swerve(), _Swerve()], given, [0, 1])
-    alone = [run_missions_3d(sim, [m], [_Swerve()], [g], [seed])[0] for m, g, seed in zip(missions, given, (0, 1))]
+    together = run_missions_3d(sim, omap, missions, [_Swerve(), _Swerve()], given, [0, 1])
+    alone = [run_missions_3d(sim, omap, [m], [_Swerve()], [g], [seed])[0] for m, g, seed in zip(missions, given, (0, 1))]
     assert together == alone
     assert all(r["path_m"] > 3.0 and r["duration_s"] == pytest.approx(3.9) for r in together)
 

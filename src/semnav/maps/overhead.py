@@ -31,6 +31,7 @@ Coordinates are metres, x east, y north.
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass, field, replace
 from functools import cached_property
@@ -136,6 +137,26 @@ class OverheadMap:
         obstacles = [MapObstacle(o.kind, o.geometry) for o in world.obstacles if o.kind != "clutter"]
         water = [p for h in world.hazards if h.kind == "water" for p in _polygons(h.geometry)]
         return cls(world.name, segments, obstacles, water)
+
+    @cached_property
+    def fingerprint(self) -> str:
+        """A content hash of the map (segments with their kinds, landmarks and anchors,
+        obstacles, water; coordinates to the millimetre), not of its name: a plan records
+        the fingerprint of the map it was drawn on."""
+        h = hashlib.sha256(FORMAT.encode())
+
+        def add(geom: BaseGeometry, *tags) -> None:
+            h.update(json.dumps(tags).encode())
+            h.update(shapely.to_wkb(shapely.set_precision(geom, 0.001), output_dimension=2))
+
+        for s in self.segments:
+            anchor = None if s.anchor is None else [round(float(v), 3) for v in s.anchor]
+            add(s.geometry, int(s.id), s.kind, str(s.landmark), anchor)
+        for o in self.obstacles:
+            add(o.geometry, o.kind)
+        for w in self.water:
+            add(w, "water")
+        return h.hexdigest()[:16]
 
     # --- queries -----------------------------------------------------------------------
 

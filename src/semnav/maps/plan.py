@@ -11,6 +11,7 @@ may leave them out.
 File format (JSON or YAML, by suffix):
 
     map: suburban            # optional, the map the plan was drawn on
+    map_hash: 3f9c0d2e81a4b7c5   # optional, that map's fingerprint: running it on another map is refused
     steps:
       - {start: approach_bridge, goal: on_bridge, bearing_deg: 88.0, start_segment: 2, goal_segment: 0}
       - {start: on_bridge, goal: exit_bridge, bearing_deg: 91.5}
@@ -67,6 +68,7 @@ class Plan:
     map_name: str | None = None
     landmarks: list[str] = field(default_factory=list)
     route: list[int] | None = None  # every segment passed, in order (finer than the steps); for the baseline
+    map_hash: str | None = None  # the fingerprint of the map it was drawn on (OverheadMap.fingerprint)
 
     def __post_init__(self) -> None:
         validate_steps(self.steps)
@@ -113,12 +115,14 @@ class Plan:
             lm = omap.segments[sid].landmark
             if lm in omap.landmarks and lm not in lms:
                 lms.append(lm)
-        return cls(steps, omap.name, lms, [int(r) for r in route])
+        return cls(steps, omap.name, lms, [int(r) for r in route], omap.fingerprint)
 
     def to_dict(self) -> dict:
         d: dict = {"steps": [s.to_dict() for s in self.steps]}
         if self.map_name:
             d["map"] = self.map_name
+        if self.map_hash:
+            d["map_hash"] = self.map_hash
         if self.landmarks:
             d["landmarks"] = list(self.landmarks)
         if self.route is not None:
@@ -190,11 +194,19 @@ def plan_from_dict(data: dict) -> Plan:
         if not isinstance(route, list) or not all(isinstance(r, int) for r in route):
             raise PlanError("'route' must be a list of segment ids")
         route = [int(r) for r in route]
-    return Plan(steps, data.get("map"), list(data.get("landmarks", [])), route)
+    map_hash = data.get("map_hash")
+    if map_hash is not None and not isinstance(map_hash, str):
+        raise PlanError("'map_hash' must be the map's fingerprint, a string")
+    return Plan(steps, data.get("map"), list(data.get("landmarks", [])), route, map_hash)
 
 
 def check_plan_on_map(plan: Plan, omap: OverheadMap) -> None:
-    """Raise PlanError when a step's segment ids are not on `omap` or not adjacent."""
+    """Raise PlanError when the plan records another map's fingerprint, or a step's
+    segment ids are not on `omap` or not adjacent."""
+    if plan.map_hash is not None and plan.map_hash != omap.fingerprint:
+        drawn = f"map {plan.map_name} ({plan.map_hash})" if plan.map_name else f"a map with fingerprint {plan.map_hash}"
+        raise PlanError(f"the plan was drawn on {drawn}, not on map {omap.name} ({omap.fingerprint}); "
+                        "draw it again with `semnav plan` on this map")
     for i in plan.route or []:
         if not 0 <= i < len(omap.segments):
             raise PlanError(f"route segment {i} is not on map {omap.name} ({len(omap.segments)} segments)")

@@ -1,4 +1,4 @@
-"""Mission runner and judge (DESIGN.md section 3).
+"""Mission runner (DESIGN.md section 3).
 
 `run_missions(world, missions, make_method, distortions, seed)` runs one method on many
 missions of one world at once, one robot per mission in a single vectorised BatchSim:
@@ -11,11 +11,9 @@ missions of one world at once, one robot per mission in a single vectorised Batc
    acceleration, seeing scan, velocity, yaw and time (and the true pose only if it
    declares `uses_true_pose`);
 3. a mission ends on a collision or water, when the method reports done or failed, or at
-   its time limit; it is judged by the simulator's ground truth alone: collision-free,
-   the true plan's behaviours passed in order, inside the final one, within time.
-
-The judge (`judge`) is a pure function of the ground-truth behaviour sequence, so it is
-tested apart from any method.
+   its time limit; it is judged by the simulator's ground truth alone
+   (`semnav.experiments.judge`): collision-free, the route's regions of the true map
+   visited in order, stopped inside the final one, within time.
 """
 
 from __future__ import annotations
@@ -26,20 +24,18 @@ from typing import Callable, Sequence
 import numpy as np
 from tqdm import tqdm
 
+from semnav.experiments.judge import REASONS, JudgeConfig, judge
 from semnav.maps.distortions import Distortion, DistortionConfig, Warp, distort_map, distortion_name
 from semnav.maps.missions import Mission
 from semnav.maps.overhead import OverheadMap
-from semnav.maps.plan import Plan
+from semnav.maps.plan import Plan, check_plan_on_map
 from semnav.nav.method import Method, Observation, Status
 from semnav.sensors.scan import ScanSpec
 from semnav.sim.batch import BatchSim
 from semnav.sim.dynamics import RobotConfig
-from semnav.vocabulary import BEHAVIOUR_ID, BEHAVIOURS
+from semnav.vocabulary import BEHAVIOURS
 from semnav.world.clutter import DynamicAgents
 from semnav.world.model import World
-
-REASONS = ("success", "collision", "hazard", "timeout", "wrong_behaviour", "method_failed")
-
 
 @dataclass(frozen=True)
 class RunConfig:
@@ -48,6 +44,7 @@ class RunConfig:
     robot: RobotConfig = RobotConfig()
     spec: ScanSpec = ScanSpec()
     distortion: DistortionConfig = DistortionConfig()
+    judge: JudgeConfig = JudgeConfig()
 
 
 @dataclass
@@ -58,9 +55,12 @@ class MissionResult:
     method: str
     distortion: str
     success: bool
-    reason: str  # one of REASONS
-    detail: str  # a sentence on why, e.g. "skipped on_bridge"
+    reason: str  # one of semnav.experiments.judge.REASONS
+    detail: str  # a sentence on why, e.g. "ended in segment 12 (building_side of building-3), ..."
     duration: float  # s until the mission ended
+    visited: int  # how many of the route's segments were reached in order
+    final_segment: int  # the true-map segment the robot ended in (-1: none)
+    label_success: bool  # the secondary measure: the plan's behaviour labels passed in order
     passed: int  # how many of the plan's behaviours were reached in order
     trajectory: np.ndarray  # (T, 3) x, y, yaw, true world frame
     behaviours: np.ndarray  # (T,) ground-truth behaviour ids
@@ -73,50 +73,10 @@ class MissionResult:
     def summary(self) -> dict:
         return {"task": self.mission.task, "kind": self.mission.kind, "method": self.method,
                 "distortion": self.distortion, "success": self.success, "reason": self.reason,
-                "detail": self.detail, "duration_s": round(self.duration, 2), "passed": self.passed,
+                "detail": self.detail, "duration_s": round(self.duration, 2), "visited": self.visited,
+                "route_length": len(self.mission.route), "final_segment": self.final_segment,
+                "label_success": self.label_success, "passed": self.passed,
                 "plan_length": len(self.mission.plan.behaviours)}
-
-
-def behaviour_runs(behaviours: np.ndarray) -> list[int]:
-    """The sequence of distinct consecutive behaviour ids."""
-    b = np.asarray(behaviours)
-    if len(b) == 0:
-        return []
-    keep = np.concatenate([[True], b[1:] != b[:-1]])
-    return [int(x) for x in b[keep]]
-
-
-def passed_in_order(required: Sequence[int], behaviours: np.ndarray) -> int:
-    """How many of `required` the sequence `behaviours` visits in order (greedy: each
-    required behaviour counts once the robot is in it after the previous one)."""
-    k = 0
-    for b in behaviour_runs(behaviours):
-        if k < len(required) and b == required[k]:
-            k += 1
-    return k
-
-
-def judge(plan_behaviours: Sequence[str], behaviours: np.ndarray, collided: bool, hazard: bool,
-          status: Status, timed_out: bool) -> tuple[bool, str, str, int]:
-    """(success, reason, detail, passed) of a finished mission, from ground truth:
-    `behaviours` (T,) the true behaviour id at every step, whether the robot touched an
-    obstacle or water, the method's last status and whether the time limit was hit."""
-    required = [BEHAVIOUR_ID[b] for b in plan_behaviours]
-    passed = passed_in_order(required, behaviours)
-    if collided:
-        return False, "collision", "touched an obstacle", passed
-    if hazard:
-        return False, "hazard", "entered water", passed
-    if status is Status.FAILED:
-        return False, "method_failed", "the method gave up", passed
-    if timed_out:
-        return False, "timeout", f"time limit reached after {passed}/{len(required)} behaviours", passed
-    if passed < len(required):
-        return False, "wrong_behaviour", f"never reached {plan_behaviours[passed]} (step {passed} of the plan)", passed
-    final = int(behaviours[-1])
-    if final != required[-1]:
-        return False, "wrong_behaviour", f"stopped in {BEHAVIOURS[final]}, the plan ends in {plan_behaviours[-1]}", passed
-    return True, "success", "", passed
 
 
 def _given_map_and_plan(omap: OverheadMap, mission: Mission, distortions: Sequence[Distortion],
@@ -151,6 +111,8 @@ def _run_missions(world: World, missions: Sequence[Mission], make_method: Callab
                   progress: bool, keep_maps: bool, mission_keys: Sequence[int] | None,
                   dynamic: DynamicAgents | None) -> list[MissionResult]:
     omap = omap or OverheadMap.from_world(world)
+    for m in missions:
+        check_plan_on_map(m.plan, omap)
     n = len(missions)
     methods: list[Method] = [make_method() for _ in range(n)]
     keys = list(range(n)) if mission_keys is None else [int(k) for k in mission_keys]
@@ -171,6 +133,7 @@ def _run_missions(world: World, missions: Sequence[Mission], make_method: Callab
     length = np.zeros(n, dtype=np.int64)
     collided = np.zeros(n, dtype=bool)
     hazard = np.zeros(n, dtype=bool)
+    speed = np.zeros(n)
     timed_out = np.zeros(n, dtype=bool)
     events: list[list[tuple[float, str, str]]] = [[] for _ in range(n)]
     accel = np.zeros((n, 2))
@@ -181,6 +144,7 @@ def _run_missions(world: World, missions: Sequence[Mission], make_method: Callab
         traj[step, idx, :2], traj[step, idx, 2] = sim.pos[idx], sim.yaw[idx]
         beh[step, idx] = obs.behaviour[idx]
         length[idx] = step + 1
+        speed[idx] = np.linalg.norm(sim.vel[idx], axis=1)
         for i in idx:
             if step > 0 and beh[step, i] != beh[step - 1, i]:
                 events[i].append((t, "behaviour", BEHAVIOURS[beh[step, i]]))
@@ -222,10 +186,12 @@ def _run_missions(world: World, missions: Sequence[Mission], make_method: Callab
     name = distortion_name(distortions)
     for i, m in enumerate(missions):
         T = int(length[i])
-        ok, reason, detail, passed = judge(m.plan.behaviours, beh[:T, i], bool(collided[i]), bool(hazard[i]),
-                                           methods[i].status, bool(timed_out[i]))
+        v = judge(omap, m.route, m.plan.behaviours, traj[:T, i, :2], float(speed[i]), beh[:T, i],
+                  bool(collided[i]), bool(hazard[i]), methods[i].status is Status.FAILED, bool(timed_out[i]),
+                  cfg.judge)
         dmap, plan, warp = given[i]
-        results.append(MissionResult(m, methods[i].name, name, ok, reason, detail, (T - 1) * cfg.robot.dt, passed,
+        results.append(MissionResult(m, methods[i].name, name, v.success, v.reason, v.detail,
+                                     (T - 1) * cfg.robot.dt, v.visited, v.final_segment, v.label_success, v.passed,
                                      traj[:T, i].copy(), beh[:T, i].copy(), events[i], plan,
                                      dmap if keep_maps else None, warp if keep_maps else None,
                                      dict(methods[i].info)))
@@ -234,6 +200,11 @@ def _run_missions(world: World, missions: Sequence[Mission], make_method: Callab
 
 def success_rate(results: Sequence[MissionResult]) -> float:
     return float(np.mean([r.success for r in results])) if results else float("nan")
+
+
+def label_success_rate(results: Sequence[MissionResult]) -> float:
+    """The secondary behaviour-sequence measure (labels passed in order), for comparison."""
+    return float(np.mean([r.label_success for r in results])) if results else float("nan")
 
 
 def reason_counts(results: Sequence[MissionResult]) -> dict[str, int]:

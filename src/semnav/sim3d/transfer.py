@@ -17,7 +17,8 @@ scan by pointcloud_to_laserscan semantics, 3D collisions, and deformed ground in
 Methods are `semnav.nav.method.Method` objects, exactly those the 2D mission runner
 drives; missions, map distortions and the judge are the 2D runner's
 (`semnav.maps.missions.sample_missions`, `semnav.maps.distortions.distort_map`,
-`semnav.nav.mission.judge`), except that starts need room for a car (2.1 m of clearance
+`semnav.experiments.judge.judge`: the route's regions of the true map in order, stopped
+in the final one), except that starts need room for a car (2.1 m of clearance
 instead of 1 m), so the missions are drawn for the car and differ from the 2D tables'.
 
 Trials are written one by one under `<out>/trials/` by `semnav.experiments.sweep`, so a
@@ -35,13 +36,13 @@ from pathlib import Path
 import numpy as np
 
 from semnav.errors import ConfigError
+from semnav.experiments.judge import judge
 from semnav.experiments.reproduce import cell_stats
 from semnav.maps.distortions import DistortionConfig, distort_map, parse_distortions
 from semnav.maps.missions import Mission, MissionConfig, sample_missions
 from semnav.maps.overhead import OverheadMap
-from semnav.maps.plan import Plan
+from semnav.maps.plan import Plan, check_plan_on_map
 from semnav.nav.method import Method, Observation, Status
-from semnav.nav.mission import judge
 from semnav.nav.safety import SafetyConfig
 from semnav.sim3d.sim import Sim3D, Sim3DConfig
 from semnav.sim3d.vehicle import CarConfig
@@ -186,27 +187,32 @@ def given_map_and_plan(omap: OverheadMap, mission: Mission, index: int, seed: in
     return dmap, Plan.from_route(dmap, list(mission.route), behaviours)
 
 
-def run_mission_3d(sim: Sim3D, mission: Mission, method: Method, given_map: OverheadMap, given_plan: Plan,
-                   sim_seed: int = 0, distortion: str = SKEW30) -> dict:
+def run_mission_3d(sim: Sim3D, omap: OverheadMap, mission: Mission, method: Method, given_map: OverheadMap,
+                   given_plan: Plan, sim_seed: int = 0, distortion: str = SKEW30) -> dict:
     """Drive one mission in 3D with the method given `given_map` and `given_plan` (drawn
-    with `distortion`, recorded in the summary); returns the judged summary (the 2D
-    runner's fields, plus the final behaviour and the path length)."""
-    return run_missions_3d(sim, [mission], [method], [(given_map, given_plan)], [sim_seed], distortion)[0]
+    with `distortion`, recorded in the summary); `omap` is the true map the mission's route
+    is on, for the judge. Returns the judged summary (the 2D runner's fields, plus the
+    final behaviour and the path length)."""
+    return run_missions_3d(sim, omap, [mission], [method], [(given_map, given_plan)], [sim_seed], distortion)[0]
 
 
-def run_missions_3d(sim: Sim3D, missions: Sequence[Mission], methods: Sequence[Method],
+def run_missions_3d(sim: Sim3D, omap: OverheadMap, missions: Sequence[Mission], methods: Sequence[Method],
                     given: Sequence[tuple[OverheadMap, Plan]], sim_seeds: Sequence[int],
                     distortion: str = SKEW30) -> list[dict]:
     """Drive many missions of one world in lockstep, one car each (forks of `sim`, sharing
     its scene and ray caster), so that methods with a batched `act_batch` (the semantic
-    navigator) classify and act for all cars in one call per step."""
+    navigator) classify and act for all cars in one call per step. `omap`: the true map of
+    the missions' routes, for the judge."""
     n = len(missions)
+    for m in missions:
+        check_plan_on_map(m.plan, omap)
     sims = [sim.fork(seed) for seed in sim_seeds]
     steps = [s.reset(*m.start) for s, m in zip(sims, missions)]
     for method, (dmap, plan), m in zip(methods, given, missions):
         method.reset(dmap, plan, float(m.start[2]))
     dt = sim.cfg.car.dt
     behaviours = [[st.behaviour] for st in steps]
+    positions = [[(st.state.x, st.state.y)] for st in steps]
     paths = [0.0] * n
     collided, hazard, timed_out = [False] * n, [False] * n, [False] * n
     active = list(range(n))
@@ -240,15 +246,17 @@ def run_missions_3d(sim: Sim3D, missions: Sequence[Mission], methods: Sequence[M
             steps[i] = sims[i].step(a)
             paths[i] += float(np.hypot(steps[i].state.x - before.x, steps[i].state.y - before.y))
             behaviours[i].append(steps[i].behaviour)
+            positions[i].append((steps[i].state.x, steps[i].state.y))
             active.append(i)
         k += 1
     out = []
     for i, m in enumerate(missions):
-        ok, reason, detail, passed = judge(m.plan.behaviours, np.asarray(behaviours[i]), collided[i], hazard[i],
-                                           methods[i].status, timed_out[i])
+        v = judge(omap, m.route, m.plan.behaviours, np.asarray(positions[i]), float(np.linalg.norm(steps[i].velocity)),
+                  np.asarray(behaviours[i]), collided[i], hazard[i], methods[i].status is Status.FAILED, timed_out[i])
         out.append({"task": m.task, "kind": m.kind, "method": methods[i].name, "distortion": distortion,
-                    "success": ok, "reason": reason, "detail": detail, "duration_s": round(steps[i].t, 2),
-                    "passed": passed, "plan_length": len(m.plan.behaviours),
+                    "success": v.success, "reason": v.reason, "detail": v.detail, "duration_s": round(steps[i].t, 2),
+                    "visited": v.visited, "route_length": len(m.route), "final_segment": v.final_segment,
+                    "label_success": v.label_success, "passed": v.passed, "plan_length": len(m.plan.behaviours),
                     "final_behaviour": BEHAVIOURS[behaviours[i][-1]], "path_m": round(paths[i], 1)})
     return out
 
@@ -266,7 +274,7 @@ def run_transfer_batch(batch: list, factories: Mapping[str, Callable[[], Method]
         missions = [condition_missions(condition, plan_kind, seed, n)[t.index] for t in trials]
         make = (factories or {}).get(method_name) or method_factory(method_name)
         given = [given_map_and_plan(omap, m, t.index, seed) for m, t in zip(missions, trials)]
-        rows = run_missions_3d(_simulator(condition, cfg), missions, [make() for _ in trials], given,
+        rows = run_missions_3d(_simulator(condition, cfg), omap, missions, [make() for _ in trials], given,
                                [t.index for t in trials])
         if make is semantic_method:
             for r in rows:
