@@ -38,13 +38,12 @@ def action_parts(path: Path) -> dict[str, str]:
     return dict(zip(("Goal", "Result", "Feedback"), parts))
 
 
-def typestore():
-    """Humble's standard types plus semnav_interfaces and ackermann_msgs."""
-    from rosbags.typesys import get_types_from_msg
+def typestore(distro: str = "humble"):
+    """A ROS 2 distribution's standard types (rosbags' copy of them) plus semnav_interfaces
+    and ackermann_msgs."""
+    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
 
-    from semnav.io.rosbag import make_typestore
-
-    store = make_typestore()
+    store = get_typestore(Stores[f"ROS2_{distro.upper()}"])
     defs = dict(ACKERMANN)
     for msg in sorted((INTERFACES / "msg").glob("*.msg")):
         defs[f"semnav_interfaces/msg/{msg.stem}"] = msg.read_text()

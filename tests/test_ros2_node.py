@@ -382,12 +382,14 @@ def store():
     return ros2_fakes.typestore()
 
 
-@pytest.mark.parametrize("mode", ["diff_drive", "ackermann"])
-def test_node_replays_a_bag(monkeypatch, recorded_bag, plan_file, store, mode):
-    """The real node class, the shipped models and the plan file, driven by a bag's messages."""
+@pytest.mark.parametrize("mode, distro", [("diff_drive", "humble"), ("ackermann", "jazzy")])
+def test_node_replays_a_bag(monkeypatch, recorded_bag, plan_file, mode, distro):
+    """The real node class, the shipped models and the plan file, driven by a bag's messages,
+    with the message classes of a ROS 2 distribution's definitions."""
     pytest.importorskip("semnav.nav.navigator")
     from semnav.io.ros2_node import make_node
 
+    store = ros2_fakes.typestore(distro)
     overrides = {"plan": str(plan_file), "command_mode": mode, "ackermann_topic": "/ackermann_cmd",
                  "speed_max": 1.5, "reverse_speed_max": 0.0}
     msgs = ros2_fakes.install(monkeypatch, overrides, store)
@@ -465,3 +467,17 @@ def test_node_uses_the_tf_mount_and_falls_back_to_parameters(monkeypatch, store)
     assert np.argmin(node.loop.navigator.calls[-1][0]) == 9 and node.mount.source == "tf"
     accel = node.pubs["/cmd_vel"].sent[-1]
     assert type(accel).__name__ == "AccelStamped" and accel.accel.linear.y == pytest.approx(1.0)
+
+
+def test_replay_bag_drives_the_loop_offline(recorded_bag):
+    from semnav.io.ros2_node import replay_bag
+
+    nav = FakeNavigator()
+    loop = loop_with(nav, command_mode="holonomic")
+    loop.start_plan(TwoStepPlan())
+    outputs = replay_bag(recorded_bag, loop)
+    assert len(outputs) == 160 and len(nav.calls) == sum(o.state["status"] == "running" for o in outputs)
+    assert all(np.isfinite(o.command.values()).all() for o in outputs)
+    assert all(np.isfinite(c[0]).all() for c in nav.calls)  # the bag's NaN and -inf beams were sanitised
+    with pytest.raises(SemnavError, match="no topic /points"):
+        replay_bag(recorded_bag, loop, lidar_topic="/points")

@@ -40,6 +40,7 @@ import math
 import time
 from collections import deque
 from dataclasses import asdict, dataclass, fields
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -663,8 +664,6 @@ def behaviour_of(state: Any) -> str:
 def load_classifier(model: str):
     """The perception model of the `model` parameter: "" the shipped one, a folder, or a
     classifier.onnx file (`semnav export onnx`; then only onnxruntime runs perception)."""
-    from pathlib import Path
-
     from semnav.perception.classifier import BehaviorClassifier
 
     if not model:
@@ -892,6 +891,68 @@ def execute_plan_goal(loop: NavigatorLoop, goal_handle, action_type, period: flo
         node.goal_active = False
 
 
+def replay_bag(path, loop: NavigatorLoop, lidar_topic: str | None = None, odom_topic: str | None = None) -> list:
+    """Drive `loop` with a recorded bag's LiDAR and odometry messages in their recorded order,
+    exactly as the node's callbacks would (no ROS needed: rosbags deserialises them). Returns
+    the StepOutputs of the scans that were stepped. A robot's bag can so be checked offline
+    before the node drives the robot."""
+    from semnav.io.rosbag import _bag_path, make_typestore
+
+    try:
+        from rosbags.highlevel import AnyReader
+    except ImportError as e:
+        raise SemnavError("replaying a bag needs rosbags: pip install 'semnav[rosbag]'") from e
+    lidar_topic = lidar_topic or loop.params.lidar_topic
+    odom_topic = odom_topic or loop.params.odom_topic
+    outputs = []
+    with AnyReader([_bag_path(Path(path))], default_typestore=make_typestore()) as reader:
+        conns = [c for c in reader.connections if c.topic in (lidar_topic, odom_topic)]
+        if not any(c.topic == lidar_topic for c in conns):
+            raise SemnavError(f"bag {path} has no topic {lidar_topic}; it has "
+                              f"{', '.join(sorted({c.topic for c in reader.connections}))}")
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == odom_topic:
+                loop.on_odometry(msg)
+            else:
+                out = loop.on_scan(msg)
+                if out is not None:
+                    outputs.append(out)
+    return outputs
+
+
+def replay_main(argv: list[str] | None = None) -> int:
+    """`python -m semnav.io.ros2_node --replay BAG --plan FILE [--warmup-steps N]
+    [--command-mode MODE]`: the node's logic on a bag, in this process (so the first step
+    pays whatever warm-up did not); prints one JSON object with the first and median step
+    latency and the statuses seen."""
+    import argparse
+    import json
+
+    ap = argparse.ArgumentParser(prog="python -m semnav.io.ros2_node --replay",
+                                 description="Replay a bag through the node's logic (no ROS) and time each step.")
+    ap.add_argument("--replay", required=True, metavar="BAG", help="ROS 1 or ROS 2 bag with /scan and /odom")
+    ap.add_argument("--plan", required=True, metavar="FILE", help="plan file (semnav plan)")
+    ap.add_argument("--warmup-steps", type=int, default=NodeParams.warmup_steps, help="0: no warm-up")
+    ap.add_argument("--command-mode", default=NodeParams.command_mode, choices=COMMAND_MODES)
+    ap.add_argument("--lidar-topic", default="/scan")
+    ap.add_argument("--model", default="", help="perception model folder or classifier.onnx (default: shipped)")
+    a = ap.parse_args(argv)
+    params = NodeParams(plan=a.plan, warmup_steps=a.warmup_steps, command_mode=a.command_mode,
+                        lidar_topic=a.lidar_topic, model=a.model)
+    t0 = time.perf_counter()
+    loop = make_loop(params)
+    startup = time.perf_counter() - t0
+    outputs = replay_bag(a.replay, loop)
+    stepped = [o.latency for o in outputs if o.state["status"] not in ("idle", "waiting")]
+    statuses = {k: sum(o.state["status"] == k for o in outputs) for k in STATUS}
+    print(json.dumps({"startup_s": round(startup, 3), "warmup_steps": a.warmup_steps, "steps": len(stepped),
+                      "first_step_ms": round(stepped[0] * 1e3, 3) if stepped else None,
+                      "median_step_ms": round(float(np.median(stepped)) * 1e3, 3) if stepped else None,
+                      "statuses": statuses}))
+    return 0
+
+
 def main(args: list[str] | None = None) -> None:  # pragma: no cover - needs rclpy
     """Entry point: `ros2 run semnav_ros navigator --ros-args --params-file params.yaml`
     (or `python -m semnav.io.ros2_node --ros-args ...`)."""
@@ -919,4 +980,8 @@ def main(args: list[str] | None = None) -> None:  # pragma: no cover - needs rcl
 
 
 if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    if "--replay" in sys.argv[1:]:
+        raise SystemExit(replay_main(sys.argv[1:]))
     main()
