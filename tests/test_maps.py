@@ -108,7 +108,7 @@ def test_hand_drawn_map_infers_anchor():
 def test_bad_map_files(tmp_path):
     p = tmp_path / "bad.geojson"
     p.write_text("{not json")
-    with pytest.raises(WorldFileError, match="not JSON"):
+    with pytest.raises(WorldFileError, match="not valid JSON"):
         load_map(p)
     p.write_text(json.dumps({"type": "FeatureCollection", "features": []}))
     with pytest.raises(WorldFileError, match="no segment"):

@@ -53,12 +53,21 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = args.func(args)
     except SemnavError as e:
-        print(f"semnav: error: {e}", file=sys.stderr)
+        print(f"semnav: error: {_one_line(e)}", file=sys.stderr)
+        return 2
+    except OSError as e:  # disk full, read-only folder, a file that vanished (issue 17): one line
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"semnav: error: {where}{e.strerror or _one_line(e)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("semnav: interrupted", file=sys.stderr)
         return 130
     return int(result or 0)
+
+
+def _one_line(e: BaseException) -> str:
+    """The message on one line: a library's multi-line text (torch, GEOS) folded."""
+    return " ".join(line.strip() for line in str(e).splitlines() if line.strip())
 
 
 if __name__ == "__main__":

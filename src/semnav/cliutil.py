@@ -35,6 +35,38 @@ non_negative_float = _argument_type(float, lambda v: 0.0 <= v < math.inf, "a non
                                     "non_negative_float")
 fraction = _argument_type(float, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]", "fraction")
 
+# Issue 17: upper bounds on counts and sizes, sized to the project machine (2 cores, 23 GB):
+# past them a run would take days or exhaust memory instead of failing in a second.
+MAX_SEED = 2 ** 63 - 1  # numpy seeds are unsigned; keep them to int64 for manifests and CSVs
+MAX_EXTENT = 10_000.0  # m: every coordinate a world, map or command takes lies within +-10 km
+
+
+def int_in(low: int, high: int, name: str = "bounded_int"):
+    """An argparse `type=` for an integer in [low, high] (say the bounds in the help)."""
+    expected = {0: f"a non-negative integer up to {high:,}", 1: f"a positive integer up to {high:,}"}.get(
+        low, f"an integer in [{low}, {high:,}]")
+    return _argument_type(int, lambda v: low <= v <= high, expected, name)
+
+
+def float_in(low: float, high: float, name: str = "bounded_float"):
+    """An argparse `type=` for a finite number in [low, high] (say the bounds in the help)."""
+    return _argument_type(float, lambda v: math.isfinite(v) and low <= v <= high,
+                          f"a finite number in [{low:g}, {high:g}]", name)
+
+
+seed_int = int_in(0, MAX_SEED, "seed_int")
+
+
+def xy_pair(text: str) -> tuple[float, float]:
+    """argparse type for 'X,Y' in metres: finite, each within +-MAX_EXTENT."""
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
+    if not all(math.isfinite(v) and abs(v) <= MAX_EXTENT for v in (x, y)):
+        raise argparse.ArgumentTypeError(f"expected X,Y in metres, finite and within +-{MAX_EXTENT:g}, got {text!r}")
+    return x, y
+
 
 def check_writable(path: str | Path) -> Path:
     """Fail early, before any work, when `path` cannot be written."""

@@ -9,12 +9,17 @@ from pathlib import Path
 
 import numpy as np
 
-from semnav.cliutil import atomic_path, check_writable, finite_float, non_negative_int, positive_int
+from semnav.cliutil import atomic_path, check_writable, finite_float, int_in
 from semnav.errors import SemnavError
 
 DATA_FORMAT = "semnav-scans/1"  # the format `semnav collect` writes; ingest writes the same arrays
 RANGE_MIN = 0.1  # m, closest point cloud return kept by ingest
 RANGE_MIN_WHY = "inside the MID-360's and the HDL-64's blind zones, and drops the (0, 0, 0) no-return points"
+MAX_ROBOT = 1_000_000  # robot ids in a recording
+MAX_STEPS = 10_000_000  # steps replayed or exported
+MAX_WINDOW = 1000  # smoother window, steps
+robot_arg = int_in(0, MAX_ROBOT, "robot")
+steps_arg = int_in(1, MAX_STEPS, "steps")
 
 
 def register(sub) -> None:
@@ -71,9 +76,11 @@ def register(sub) -> None:
     replay.add_argument("file", metavar="FILE.npz", help="recorded run")
     replay.add_argument("--out", metavar="FILE.png", help="figure (default FILE.replay.png beside the input)")
     replay.add_argument("--model", metavar="DIR", help="perception model folder (default: the shipped model)")
-    replay.add_argument("--robot", type=non_negative_int, default=0, help="robot of a multi-robot file (default 0)")
-    replay.add_argument("--steps", type=positive_int, help="only the first N steps")
-    replay.add_argument("--smooth-window", type=positive_int, help="smoother window, steps (default: the live one)")
+    replay.add_argument("--robot", type=robot_arg, default=0,
+                        help=f"robot of a multi-robot file, 0 to {MAX_ROBOT:,} (default 0)")
+    replay.add_argument("--steps", type=steps_arg, help=f"only the first N steps, 1 to {MAX_STEPS:,}")
+    replay.add_argument("--smooth-window", type=int_in(1, MAX_WINDOW, "window"),
+                        help=f"smoother window, 1 to {MAX_WINDOW} steps (default: the live one)")
     replay.add_argument("--smooth-method", choices=("mode", "hysteresis"), help="smoother (default: the live one)")
     replay.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     replay.set_defaults(func=run_replay)
@@ -87,7 +94,8 @@ def register(sub) -> None:
     onnx = esub.add_parser("onnx", help="ONNX files plus a manifest, each checked against torch",
                            description="Write classifier.onnx (the whole classifier: ranges -> behaviour, "
                                        "confidence, noise, cluster, embedding; checked against the live "
-                                       "classifier), encoder.onnx (perception VAE encoder mean) and actor_<landmark>.onnx "
+                                       "classifier), encoder.onnx (perception VAE encoder mean) and "
+                                       "actor_<landmark>.onnx "
                                        "(each policy's deterministic action) with a manifest, each checked against "
                                        "torch with onnxruntime.")
     onnx.add_argument("--out", required=True, metavar="DIR", help="output folder")
@@ -104,8 +112,9 @@ def register(sub) -> None:
     bag.add_argument("--format", choices=("ros1", "sqlite3", "mcap"), default="mcap", help="bag format (default mcap)")
     bag.add_argument("--lidar", choices=("laserscan", "pointcloud2"), default="pointcloud2",
                      help="scan message (default pointcloud2: a column of points per return, plus ground)")
-    bag.add_argument("--robot", type=non_negative_int, default=0, help="robot of a multi-robot file (default 0)")
-    bag.add_argument("--steps", type=positive_int, help="only the first N steps")
+    bag.add_argument("--robot", type=robot_arg, default=0,
+                     help=f"robot of a multi-robot file, 0 to {MAX_ROBOT:,} (default 0)")
+    bag.add_argument("--steps", type=steps_arg, help=f"only the first N steps, 1 to {MAX_STEPS:,}")
     bag.set_defaults(func=run_export_rosbag)
 
 

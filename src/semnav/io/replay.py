@@ -41,7 +41,13 @@ def load_run(path: str | Path, robot: int = 0) -> Run:
     data = load_npz(path)
     if "scans" not in data:
         raise SemnavError(f"{path} has no 'scans' array: not a semnav recording (arrays: {sorted(data)})")
-    manifest = json.loads(str(data["manifest"])) if "manifest" in data else {}
+    _check_recording(path, data)
+    try:
+        manifest = json.loads(str(data["manifest"])) if "manifest" in data else {}
+    except (json.JSONDecodeError, RecursionError) as e:
+        raise SemnavError(f"{path}: its manifest is not JSON ({' '.join(str(e).split())})") from None
+    if not isinstance(manifest, dict):
+        raise SemnavError(f"{path}: its manifest is not a JSON object")
     n = len(data["scans"])
     robots = data["robot"] if "robot" in data else np.zeros(n, dtype=np.int64)
     rows = np.flatnonzero(robots == robot)
@@ -58,6 +64,30 @@ def load_run(path: str | Path, robot: int = 0) -> Run:
     velocity = data["velocity"][rows].astype(np.float64) if "velocity" in data else np.full((rows.size, 2), np.nan)
     truth = data["behaviour"][rows].astype(np.int64) if "behaviour" in data else None
     return Run(data["scans"][rows], pose, velocity, time, truth, manifest)
+
+
+# array -> (trailing shape, dtype kinds) a recording's arrays must have; each has one row per scan.
+RECORDING_ARRAYS = {"scans": (None, "fiu"), "pose": ((3,), "fiu"), "velocity": ((2,), "fiu"), "time": ((), "fiu"),
+                    "step": ((), "iu"), "robot": ((), "iu"), "behaviour": ((), "iu")}
+
+
+def _check_recording(path, data: dict[str, np.ndarray]) -> None:
+    """Refuse a recording whose arrays cannot be read row by row (issue 17): wrong rank,
+    kind or length. Non-finite ranges are legal (REP-117); the classifier sanitises them."""
+    scans = data["scans"]
+    if scans.ndim != 2 or scans.shape[0] == 0 or scans.shape[1] == 0 or scans.dtype.kind not in "fiu":
+        raise SemnavError(f"{path}: 'scans' must be a non-empty (N, beams) array of numbers, got "
+                          f"{scans.dtype} {scans.shape}")
+    for name, (trailing, kinds) in RECORDING_ARRAYS.items():
+        if name == "scans" or name not in data:
+            continue
+        a = data[name]
+        if a.dtype.kind not in kinds or a.shape[:1] != scans.shape[:1] or a.shape[1:] != trailing:
+            want = (len(scans),) + trailing
+            raise SemnavError(f"{path}: '{name}' must be {want} {'integers' if kinds == 'iu' else 'numbers'} "
+                              f"(one row per scan), got {a.dtype} {a.shape}")
+    if "manifest" in data and (data["manifest"].shape != () or data["manifest"].dtype.kind not in "US"):
+        raise SemnavError(f"{path}: 'manifest' must be one JSON string")
 
 
 def run_breaks(pose: np.ndarray) -> np.ndarray:

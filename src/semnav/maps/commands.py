@@ -3,18 +3,7 @@ a map and write the plan a robot is given)."""
 
 from __future__ import annotations
 
-import argparse
-
-from semnav.cliutil import check_writable, non_negative_int
-
-
-def xy_pair(text: str) -> tuple[float, float]:
-    """argparse type for 'X,Y' in metres."""
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
-    return x, y
+from semnav.cliutil import MAX_EXTENT, atomic_path, check_writable, seed_int, xy_pair
 
 
 def register(sub) -> None:
@@ -28,12 +17,12 @@ def register(sub) -> None:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--town", choices=TOWNS, help="a generated town")
     src.add_argument("--world", metavar="FILE.geojson", help="a world GeoJSON file")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="town seed (default 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="town seed, 0 to 2^63-1 (default 0)")
     p.add_argument("--distortion", default="none",
                    help="none, KIND:AMOUNT (rotation:30, scale:0.5, translation:5, skew:15) or several joined by +")
     p.add_argument("--landmark", action="append", default=None, metavar="ID",
                    help="landmark to distort around (repeatable; default: every landmark)")
-    p.add_argument("--distortion-seed", type=non_negative_int, default=0,
+    p.add_argument("--distortion-seed", type=seed_int, default=0,
                    help="seed for rotation sign, translation direction, skew axis (default 0)")
     p.add_argument("--out", required=True, metavar="FILE.geojson", help="where to write the map")
     p.add_argument("--figure", metavar="FILE.png", help="also draw the map")
@@ -44,8 +33,10 @@ def register(sub) -> None:
                                    "the plan: (C_s, C_g) behaviour pairs with the bearing from G_s to G_g, plus "
                                    "the segment route the waypoint baseline plans its metric path on.")
     q.add_argument("--map", required=True, metavar="FILE.geojson", help="an overhead map (semnav map build)")
-    q.add_argument("--start", required=True, type=xy_pair, metavar="X,Y", help="start point, m")
-    q.add_argument("--goal", required=True, type=xy_pair, metavar="X,Y", help="goal point, m")
+    q.add_argument("--start", required=True, type=xy_pair, metavar="X,Y",
+                   help=f"start point, m (finite, within +-{MAX_EXTENT:g})")
+    q.add_argument("--goal", required=True, type=xy_pair, metavar="X,Y",
+                   help=f"goal point, m (finite, within +-{MAX_EXTENT:g})")
     q.add_argument("--out", required=True, metavar="FILE.yaml", help="plan file (.yaml, .yml or .json)")
     q.add_argument("--path", metavar="FILE.csv", help="also write the baseline's metric reference path (x,y per line)")
     q.set_defaults(func=run_plan)
@@ -80,7 +71,8 @@ def run_map(args) -> int:
           f"{len(omap.landmarks)} landmarks")
     if args.figure:
         from semnav.maps.plot import save_map_figure
-        save_map_figure(omap, args.figure)
+        with atomic_path(args.figure) as tmp:
+            save_map_figure(omap, tmp)
         print(f"wrote {args.figure}")
     return 0
 
@@ -88,7 +80,6 @@ def run_map(args) -> int:
 def run_plan(args) -> int:
     import numpy as np
 
-    from semnav.cliutil import atomic_path
     from semnav.maps.overhead import load_map
     from semnav.maps.plan import save_plan
     from semnav.maps.planner import plan_route

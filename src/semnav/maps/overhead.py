@@ -300,15 +300,25 @@ def map_from_geojson(data: dict, name: str = "map") -> OverheadMap:
     line naming it."""
     if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
         raise WorldFileError("map file is not a GeoJSON FeatureCollection")
+    from semnav.cliutil import MAX_EXTENT
+    from semnav.world.geojson import MAX_FEATURES, check_coordinates
+
     raw_segments, obstacles, water = [], [], []
-    for k, feat in enumerate(data.get("features", [])):
+    features = data.get("features", [])
+    if not isinstance(features, list) or len(features) > MAX_FEATURES:
+        raise WorldFileError(f"'features' must be a list of at most {MAX_FEATURES:,} features")
+    for k, feat in enumerate(features):
         where = f"feature {k}"
         try:
             props = feat.get("properties") or {}
+            if not isinstance(props, dict):
+                raise TypeError("'properties' is not an object")
             layer = props.get("layer", "segment")
             geom = shape(feat["geometry"])
         except Exception as e:  # any malformed geometry is the user's file at fault
-            raise WorldFileError(f"{where}: unreadable geometry ({e})") from None
+            raise WorldFileError(f"{where}: unreadable geometry ({' '.join(str(e).split()) or type(e).__name__})") \
+                from None
+        check_coordinates(where, geom)
         if layer == "segment":
             raw_segments.append((k, props, geom))
         elif layer == "obstacle":
@@ -346,6 +356,8 @@ def map_from_geojson(data: dict, name: str = "map") -> OverheadMap:
             if not (isinstance(anchor, list) and len(anchor) == 2):
                 raise WorldFileError(f"{where}: anchor must be [x, y]")
             anchor = (float(anchor[0]), float(anchor[1]))
+            if not all(np.isfinite(anchor)) or max(map(abs, anchor)) > MAX_EXTENT:
+                raise WorldFileError(f"{where}: anchor must be finite and within +-{MAX_EXTENT:g} m, got {anchor}")
         segments.append(Segment(i, kind, geom, str(props.get("landmark", f"segment-{i}")), anchor))
     omap = OverheadMap(str(data.get("name", name)), segments, obstacles, water)
     return _infer_anchors(omap)
@@ -372,14 +384,22 @@ def save_map(omap: OverheadMap, path: str | Path) -> None:
 
 
 def load_map(path: str | Path) -> OverheadMap:
+    """Read a map file; every way it can be broken is one WorldFileError naming the file
+    (and the feature at fault), issue 17."""
+    from semnav.world.geojson import read_json
+
     path = Path(path)
+    if not path.exists():
+        raise WorldFileError(f"map file {path} does not exist")
+    data = read_json(path, "map GeoJSON file")
     try:
-        data = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise WorldFileError(f"map file {path} does not exist") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise WorldFileError(f"map file {path} is not JSON: {e}") from None
-    return map_from_geojson(data, name=path.stem)
+        return map_from_geojson(data, name=path.stem)
+    except WorldFileError as e:
+        raise WorldFileError(f"map file {path}: {e}") from None
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, RecursionError,
+            shapely.errors.ShapelyError) as e:
+        raise WorldFileError(f"map file {path}: not a semnav map ({type(e).__name__}: "
+                             f"{' '.join(str(e).split())})") from None
 
 
 def _inscribed_radius(poly: Polygon) -> float:

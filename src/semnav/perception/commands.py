@@ -5,7 +5,23 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from semnav.cliutil import fraction, non_negative_float, non_negative_int, positive_int
+from semnav.cliutil import fraction, int_in, non_negative_float, seed_int
+from semnav.errors import ConfigError
+
+# Issue 17: bounds sized to the project machine (2 cores, 23 GB); the scans of a training
+# or evaluation drive are held in memory (10^7 scans of 36 beams: ~2 GB with their poses).
+MAX_ROBOTS = 1024
+MAX_STEPS = 100_000
+MAX_SCANS = 10_000_000  # robots x steps x seeds (x towns)
+MAX_SEEDS = 100  # seeds in one list
+MAX_EPOCHS = 1000
+MAX_LATENT = 256
+MAX_FIT_POINTS = 200_000  # HDBSCAN on 200k points takes about an hour here
+MAX_CLUSTER_PARAM = 10_000
+MAX_SETTINGS = 1000  # sweep settings (the product of its lists)
+robots_arg = int_in(1, MAX_ROBOTS, "robots")
+steps_arg = int_in(1, MAX_STEPS, "steps")
+cluster_arg = int_in(1, MAX_CLUSTER_PARAM, "cluster_parameter")
 
 
 def register(sub) -> None:
@@ -22,21 +38,29 @@ def register(sub) -> None:
     t.add_argument("--out", required=True, help="model folder to write (replaced atomically)")
     t.add_argument("--towns", nargs="+", default=list(d.towns),
                    help="training towns, each driven at every seed (default %(default)s)")
-    t.add_argument("--seeds", type=non_negative_int, nargs="+", default=list(d.seeds), help="town seeds")
-    t.add_argument("--robots", type=positive_int, default=d.robots, help="robots per seed (default %(default)s)")
-    t.add_argument("--steps", type=positive_int, default=d.steps, help="0.1 s steps per robot (default %(default)s)")
-    t.add_argument("--epochs", type=positive_int, default=v.epochs, help="VAE epochs (default %(default)s)")
+    t.add_argument("--seeds", type=seed_int, nargs="+", default=list(d.seeds),
+                   help=f"town seeds, at most {MAX_SEEDS}")
+    t.add_argument("--robots", type=robots_arg, default=d.robots,
+                   help=f"robots per seed, 1 to {MAX_ROBOTS} (default %(default)s)")
+    t.add_argument("--steps", type=steps_arg, default=d.steps,
+                   help=f"0.1 s steps per robot, 1 to {MAX_STEPS:,}; towns x seeds x robots x steps at most "
+                        f"{MAX_SCANS:,} scans (default %(default)s)")
+    t.add_argument("--epochs", type=int_in(1, MAX_EPOCHS), default=v.epochs,
+                   help=f"VAE epochs, 1 to {MAX_EPOCHS} (default %(default)s)")
     t.add_argument("--beta", type=non_negative_float, default=v.beta,
                    help="KL weight; 0 = plain autoencoder (default %(default)s)")
     t.add_argument("--label-weight", type=non_negative_float, default=v.label_weight,
                    help="weight of the label-guidance cross-entropy on the latent; 0 = unsupervised "
                         "(default %(default)s)")
-    t.add_argument("--latent", type=positive_int, default=v.latent_dim, help="latent size (default %(default)s)")
-    t.add_argument("--fit-points", type=positive_int, default=c.fit_points,
-                   help="embeddings HDBSCAN is fitted on (default %(default)s)")
+    t.add_argument("--latent", type=int_in(1, MAX_LATENT), default=v.latent_dim,
+                   help=f"latent size, 1 to {MAX_LATENT} (default %(default)s)")
+    t.add_argument("--fit-points", type=int_in(1, MAX_FIT_POINTS), default=c.fit_points,
+                   help=f"embeddings HDBSCAN is fitted on, 1 to {MAX_FIT_POINTS:,} (default %(default)s)")
     t.add_argument("--no-balance", action="store_true", help="draw the HDBSCAN subsample uniformly")
-    t.add_argument("--min-cluster-size", type=positive_int, default=c.min_cluster_size)
-    t.add_argument("--min-samples", type=positive_int, default=c.min_samples)
+    t.add_argument("--min-cluster-size", type=cluster_arg, default=c.min_cluster_size,
+                   help=f"HDBSCAN min_cluster_size, 2 to {MAX_CLUSTER_PARAM:,} (default %(default)s)")
+    t.add_argument("--min-samples", type=cluster_arg, default=c.min_samples,
+                   help=f"HDBSCAN min_samples, 1 to {MAX_CLUSTER_PARAM:,} (default %(default)s)")
     t.add_argument("--selection", choices=("eom", "leaf"), default=c.cluster_selection_method)
     t.add_argument("--label-prior", type=fraction, default=c.label_prior,
                    help="label map votes: 0 = balanced majority (best macro recall), 1 = at natural "
@@ -53,10 +77,14 @@ def register(sub) -> None:
                       description="Held-out evaluation: unseen suburban seeds, urban and rural towns.")
     e.add_argument("--model", help="model folder (default: the shipped model)")
     e.add_argument("--out", required=True, help="folder for confusion_*.png/json and eval.json/md/csv")
-    e.add_argument("--suburban-seeds", type=non_negative_int, nargs="+", default=[100, 101])
-    e.add_argument("--town-seeds", type=non_negative_int, nargs="+", default=[0, 1], help="urban and rural seeds")
-    e.add_argument("--robots", type=positive_int, default=32)
-    e.add_argument("--steps", type=positive_int, default=500)
+    e.add_argument("--suburban-seeds", type=seed_int, nargs="+", default=[100, 101],
+                   help=f"unseen suburban seeds, at most {MAX_SEEDS}")
+    e.add_argument("--town-seeds", type=seed_int, nargs="+", default=[0, 1],
+                   help=f"urban and rural seeds, at most {MAX_SEEDS}")
+    e.add_argument("--robots", type=robots_arg, default=32, help=f"robots per seed, 1 to {MAX_ROBOTS} (default 32)")
+    e.add_argument("--steps", type=steps_arg, default=500,
+                   help=f"0.1 s steps per robot, 1 to {MAX_STEPS:,}; seeds x robots x steps at most "
+                        f"{MAX_SCANS:,} per set (default 500)")
     e.add_argument("--ceiling", action="store_true",
                    help="also score a supervised 5-NN on raw scans (an estimate of what one scan can tell)")
     e.add_argument("--no-progress", action="store_true")
@@ -66,11 +94,13 @@ def register(sub) -> None:
                       description="Refit clusters for each setting; report clusters, noise, purity, recall.")
     s.add_argument("--model", help="model folder whose VAE is reused (default: the shipped model)")
     s.add_argument("--out", required=True, help="folder for sweep.md/csv/json")
-    s.add_argument("--min-cluster-size", type=positive_int, nargs="+", default=[10, 25, 50])
-    s.add_argument("--min-samples", type=positive_int, nargs="+", default=[5, 10])
+    s.add_argument("--min-cluster-size", type=cluster_arg, nargs="+", default=[10, 25, 50],
+                   help=f"each 2 to {MAX_CLUSTER_PARAM:,}; at most {MAX_SETTINGS} settings in all")
+    s.add_argument("--min-samples", type=cluster_arg, nargs="+", default=[5, 10],
+                   help=f"each 1 to {MAX_CLUSTER_PARAM:,}")
     s.add_argument("--selection", choices=("eom", "leaf"), nargs="+", default=["leaf"])
     s.add_argument("--fallback-factor", type=non_negative_float, nargs="+", default=[1.0, 2.0, 4.0])
-    s.add_argument("--robots", type=positive_int, default=16, help="robots per held-out seed")
+    s.add_argument("--robots", type=robots_arg, default=16, help=f"robots per held-out seed, 1 to {MAX_ROBOTS}")
     s.add_argument("--no-progress", action="store_true")
     s.set_defaults(func=_sweep)
 
@@ -89,10 +119,23 @@ def _model_path(args) -> Path:
     return Path(args.model) if args.model else default_model_path()
 
 
+def _check_sizes(*lists, scans: int | None = None, settings: int | None = None) -> None:
+    for name, values in lists:
+        if len(values) > MAX_SEEDS:
+            raise ConfigError(f"{name} lists {len(values)} values; at most {MAX_SEEDS}")
+    if scans is not None and scans > MAX_SCANS:
+        raise ConfigError(f"that drive is {scans:,} scans; at most {MAX_SCANS:,} are held in memory "
+                          "(fewer seeds, robots or steps)")
+    if settings is not None and settings > MAX_SETTINGS:
+        raise ConfigError(f"the sweep has {settings:,} settings; at most {MAX_SETTINGS}")
+
+
 def _train(args) -> int:
     from semnav.perception.config import ClusterConfig, DataConfig, PerceptionConfig, VAEConfig
     from semnav.perception.train import train_perception
 
+    _check_sizes(("--seeds", args.seeds), ("--towns", args.towns),
+                 scans=len(args.towns) * len(args.seeds) * args.robots * args.steps)
     cfg = PerceptionConfig(
         DataConfig(towns=tuple(args.towns), seeds=tuple(args.seeds), robots=args.robots, steps=args.steps),
         VAEConfig(epochs=args.epochs, beta=args.beta, latent_dim=args.latent, label_weight=args.label_weight),
@@ -128,6 +171,8 @@ def _eval(args) -> int:
     from semnav.perception.classifier import BehaviorClassifier
     from semnav.perception.evaluate import run_eval
 
+    _check_sizes(("--suburban-seeds", args.suburban_seeds), ("--town-seeds", args.town_seeds),
+                 scans=max(len(args.suburban_seeds), len(args.town_seeds)) * args.robots * args.steps)
     clf = BehaviorClassifier.load(_model_path(args))
     summary = run_eval(clf, args.out, _sets(args), args.robots, args.steps, ceiling=args.ceiling,
                        progress=not args.no_progress)
@@ -141,6 +186,8 @@ def _eval(args) -> int:
 def _sweep(args) -> int:
     from semnav.perception.sweep import sweep
 
+    _check_sizes(settings=len(args.min_cluster_size) * len(args.min_samples) * len(args.selection)
+                 * len(args.fallback_factor))
     rows = sweep(_model_path(args), args.out, args.min_cluster_size, args.min_samples, args.selection,
                  args.fallback_factor, robots=args.robots, progress=not args.no_progress)
     print(f"{len(rows)} settings written to {args.out}/sweep.md, sweep.csv, sweep.json")

@@ -113,9 +113,10 @@ def run_eval(clf: BehaviorClassifier, out: str | Path, sets: tuple[HeldOutSet, .
         with atomic_path(out / f"confusion_{s.name}.json") as tmp:
             tmp.write_text(json.dumps({"rows": list(BEHAVIOURS), "columns": COLUMNS, "counts": counts.tolist(),
                                        "normalised": np.round(norm, 5).tolist(), **m}, indent=1) + "\n")
-        confusion_figure(norm, list(BEHAVIOURS), COLUMNS, out / f"confusion_{s.name}.png",
-                         f"{s.name} ({s.town} seeds {', '.join(map(str, s.seeds))}): "
-                         f"macro recall {m['macro_recall']:.3f}")
+        with atomic_path(out / f"confusion_{s.name}.png") as tmp:
+            confusion_figure(norm, list(BEHAVIOURS), COLUMNS, tmp,
+                             f"{s.name} ({s.town} seeds {', '.join(map(str, s.seeds))}): "
+                             f"macro recall {m['macro_recall']:.3f}")
     with atomic_path(out / "eval.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=1) + "\n")
     header = ["set", "scans", "macro_recall", "non_adjacent_share", "unlabeled_share", *BEHAVIOURS]

@@ -8,8 +8,21 @@ import shlex
 import sys
 from pathlib import Path
 
-from semnav.cliutil import fraction, non_negative_float, non_negative_int, positive_int
+from semnav.cliutil import atomic_path, float_in, fraction, int_in
 from semnav.errors import ConfigError
+
+# Issue 17: bounds sized to the project machine (2 cores, 23 GB): past them a run takes
+# days or exhausts memory. Evaluation steps every episode at once, so episodes are robots.
+MAX_ITERATIONS = 1_000_000
+MAX_ENVS = 4096
+MAX_STEPS = 10_000
+MAX_EPISODES = 10_000
+MAX_SEED = 1_000_000  # pools are drawn from seeds 100000 * (seed + 1) + i (int64 throughout)
+MAX_THREADS = 64
+MAX_AGENTS = 100
+MAX_MINUTES = 100_000.0
+seed_arg = int_in(0, MAX_SEED, "seed")
+degrees = float_in(0.0, 180.0, "degrees")
 
 
 def register(sub) -> None:
@@ -18,24 +31,28 @@ def register(sub) -> None:
 
     t = ps.add_parser("train", help="train one landmark policy with DGPPO (checkpoints; --resume continues)")
     t.add_argument("--landmark", required=True, choices=("bridge", "building", "intersection"))
-    t.add_argument("--iterations", type=positive_int, default=300, help="policy updates")
+    t.add_argument("--iterations", type=int_in(1, MAX_ITERATIONS), default=300,
+                   help=f"policy updates, 1 to {MAX_ITERATIONS:,} (default 300)")
     t.add_argument("--out", required=True, help="run folder (checkpoint, metrics.csv, config.json)")
     t.add_argument("--resume", action="store_true", help="continue from the run folder's last checkpoint")
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--envs", type=positive_int, default=64, help="parallel robots")
-    t.add_argument("--steps", type=positive_int, default=64, help="steps per robot per iteration")
-    t.add_argument("--minutes", type=float, default=None, help="wall-clock budget (stops at a checkpoint)")
-    t.add_argument("--threads", type=positive_int, default=1, help="CPU threads")
+    t.add_argument("--seed", type=seed_arg, default=0, help=f"training seed, 0 to {MAX_SEED:,} (default 0)")
+    t.add_argument("--envs", type=int_in(1, MAX_ENVS), default=64, help=f"parallel robots, 1 to {MAX_ENVS}")
+    t.add_argument("--steps", type=int_in(1, MAX_STEPS), default=64,
+                   help=f"steps per robot per iteration, 1 to {MAX_STEPS:,}")
+    t.add_argument("--minutes", type=float_in(0.01, MAX_MINUTES, "minutes"), default=None,
+                   help=f"wall-clock budget, 0.01 to {MAX_MINUTES:,.0f} min (stops at a checkpoint)")
+    t.add_argument("--threads", type=int_in(1, MAX_THREADS), default=1, help=f"CPU threads, 1 to {MAX_THREADS}")
     t.add_argument("--label-noise", type=fraction, default=0.0, help="probability of a random observed label per step")
-    t.add_argument("--bearing-noise", type=float, default=45.0, help="deg, max bearing error during training")
+    t.add_argument("--bearing-noise", type=degrees, default=45.0,
+                   help="deg, max bearing error during training, 0 to 180 (default 45)")
     t.add_argument("--observed-labels", choices=("truth", "learned"), default="truth",
                    help="C_t the policy observes: the labeller's, or the shipped perception model's "
                         "(as at deployment); rewards always use the truth")
-    t.add_argument("--moving-agents", type=non_negative_int, default=0,
-                   help="pedestrians walking each training world's roads")
-    t.add_argument("--spawn-speed", type=non_negative_float, default=1.0,
-                   help="m/s, episodes start at a speed drawn from U(0, x) along the initial heading")
-    t.add_argument("--spawn-yaw-noise", type=non_negative_float, default=20.0,
+    t.add_argument("--moving-agents", type=int_in(0, MAX_AGENTS), default=0,
+                   help=f"pedestrians walking each training world's roads, 0 to {MAX_AGENTS}")
+    t.add_argument("--spawn-speed", type=float_in(0.0, 10.0, "speed"), default=1.0,
+                   help="m/s, episodes start at a speed drawn from U(0, x) along the initial heading (0 to 10)")
+    t.add_argument("--spawn-yaw-noise", type=degrees, default=20.0,
                    help="deg, episodes start heading along the bearing + U(-x, x): 90 includes arriving "
                         "at a turn straight on, as a robot does from the previous plan step")
     t.add_argument("--export", default=None, help="after training, export the policy into this folder")
@@ -44,17 +61,18 @@ def register(sub) -> None:
     e = ps.add_parser("eval", help="success / collision rates on held-out randomised episodes")
     e.add_argument("--landmark", required=True, choices=("bridge", "building", "intersection"))
     e.add_argument("--policy", default=None, help="policy folder or run folder (default: the shipped one)")
-    e.add_argument("--episodes", type=positive_int, default=200)
-    e.add_argument("--bearing-error", type=float, default=0.0, help="deg, episodes get U(-x, x)")
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--episodes", type=int_in(1, MAX_EPISODES), default=200,
+                   help=f"episodes, all stepped at once: 1 to {MAX_EPISODES:,} (default 200)")
+    e.add_argument("--bearing-error", type=degrees, default=0.0, help="deg, episodes get U(-x, x); 0 to 180")
+    e.add_argument("--seed", type=seed_arg, default=0, help=f"evaluation seed, 0 to {MAX_SEED:,} (default 0)")
     e.add_argument("--transitions", nargs="+", default=None, metavar="FROM:TO",
                    help="only these transitions (e.g. road:open_space; connector pairs allowed)")
     e.add_argument("--scenario", default=None, choices=("bridge", "building", "intersection"),
                    help="scenario worlds to pose them in (default: the landmark's)")
     e.add_argument("--observed-labels", choices=("truth", "learned"), default="truth",
                    help="C_t the policy observes (success is always judged on the truth)")
-    e.add_argument("--moving-agents", type=non_negative_int, default=0,
-                   help="pedestrians walking each evaluation world's roads")
+    e.add_argument("--moving-agents", type=int_in(0, MAX_AGENTS), default=0,
+                   help=f"pedestrians walking each evaluation world's roads, 0 to {MAX_AGENTS}")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_eval)
 
@@ -68,9 +86,10 @@ def register(sub) -> None:
     r.add_argument("--landmarks", nargs="+", default=["bridge", "building", "intersection"])
     r.add_argument("--policies", nargs="+", default=None, help="policy or run folders, one per landmark "
                    "(default: the shipped ones)")
-    r.add_argument("--episodes", type=positive_int, default=200)
-    r.add_argument("--bearing-errors", type=float, nargs="+", default=[0.0, 30.0], help="deg")
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--episodes", type=int_in(1, MAX_EPISODES), default=200,
+                   help=f"episodes per cell, 1 to {MAX_EPISODES:,} (default 200)")
+    r.add_argument("--bearing-errors", type=degrees, nargs="+", default=[0.0, 30.0], help="deg, each 0 to 180")
+    r.add_argument("--seed", type=seed_arg, default=0, help=f"evaluation seed, 0 to {MAX_SEED:,} (default 0)")
     r.add_argument("--out", required=True, help="folder for eval.md, eval.csv, eval.json")
     r.set_defaults(func=_report)
 
@@ -91,6 +110,11 @@ def _train(args: argparse.Namespace) -> int:
                                     moving_agents=args.moving_agents, spawn_speed_max=args.spawn_speed,
                                     spawn_yaw_noise_deg=args.spawn_yaw_noise))
     command = "semnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    if args.resume and not (Path(args.out) / "checkpoint" / "state.json").is_file():
+        raise ConfigError(f"--resume: {args.out} holds no checkpoint (checkpoint/state.json) to continue from; "
+                          "leave --resume off to start a new run")
+    if Path(args.out).exists() and not Path(args.out).is_dir():
+        raise ConfigError(f"--out {args.out} is a file; give a run folder")
     Path(args.out).mkdir(parents=True, exist_ok=True)
     with (Path(args.out) / "command.txt").open("a") as f:  # the first line trained it; later ones resumed it
         f.write(command + "\n")
@@ -163,8 +187,9 @@ def _report(args: argparse.Namespace) -> int:
             print(f"{landmark} bearing error <= {err:g} deg: success {res['success']:.3f} "
                   f"collision {res['collision']:.3f}", file=sys.stderr)
     cols = ["landmark", "bearing_error_deg", "episodes", "success", "collision", "timeout"]
-    (out / "eval.json").write_text(json.dumps(rows, indent=2) + "\n")
-    with (out / "eval.csv").open("w", newline="") as f:
+    with atomic_path(out / "eval.json") as tmp:
+        tmp.write_text(json.dumps(rows, indent=2) + "\n")
+    with atomic_path(out / "eval.csv") as tmp, tmp.open("w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for r in rows:
@@ -173,9 +198,10 @@ def _report(args: argparse.Namespace) -> int:
     lines += ["| " + " | ".join(f"{r[c]:.3f}" if isinstance(r[c], float) and c != "bearing_error_deg" else str(r[c])
                                 for c in cols) + " |" for r in rows]
     command = "semnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    (out / "eval.md").write_text(f"Held-out episodes (worlds from seeds >= 10,000,000), deterministic policy, "
-                                 f"bearing error U(-x, x) per episode.\n\nCommand: `{command}`\n\n"
-                                 + "\n".join(lines) + "\n")
+    with atomic_path(out / "eval.md") as tmp:
+        tmp.write_text(f"Held-out episodes (worlds from seeds >= 10,000,000), deterministic policy, "
+                       f"bearing error U(-x, x) per episode.\n\nCommand: `{command}`\n\n"
+                       + "\n".join(lines) + "\n")
     print((out / "eval.md").read_text())
     return 0
 
@@ -183,6 +209,7 @@ def _report(args: argparse.Namespace) -> int:
 def _plot(args: argparse.Namespace) -> int:
     from semnav.policy.plots import plot_learning_curves
 
-    plot_learning_curves([Path(r) for r in args.runs], Path(args.out))
+    with atomic_path(args.out) as tmp:
+        plot_learning_curves([Path(r) for r in args.runs], tmp)
     print(args.out)
     return 0

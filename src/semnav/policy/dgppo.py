@@ -36,10 +36,10 @@ from pathlib import Path
 import numba
 import numpy as np
 import torch
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
 
-from semnav.errors import ConfigError, SemnavError
-from semnav.io.artifacts import staged_folder
+from semnav.errors import ConfigError
+from semnav.io.artifacts import ArtifactError, artifact_file, load_safetensors, one_line, staged_folder
 from semnav.policy.env import EnvConfig, TransitionVecEnv, make_pool
 from semnav.policy.networks import Actor, Critic
 from semnav.policy.observation import agent_dim
@@ -176,10 +176,17 @@ class Trainer:
         if not (folder / "state.json").is_file():
             return False
         try:
-            meta = json.loads((folder / "state.json").read_text())
-            tensors = load_file(str(folder / "state.safetensors"))
-        except (OSError, json.JSONDecodeError, RuntimeError) as e:
-            raise SemnavError(f"checkpoint {folder} is corrupt: {e}") from e
+            meta = json.loads(artifact_file(folder, "state.json").read_text())
+            if not isinstance(meta, dict):
+                raise ValueError("state.json is not a JSON object")
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError, ValueError, RecursionError) as e:
+            raise ArtifactError(f"checkpoint {folder} is corrupt: {one_line(e)}") from e
+        # Issue 17: every tensor finite, every network tensor of the shape this config builds.
+        shapes = {f"net.{name}.{k}": tuple(v.shape) for name, net in self._nets().items()
+                  for k, v in net.state_dict().items()}
+        arrays = load_safetensors(artifact_file(folder, "state.safetensors"), shapes, extra_ok=True,
+                                  shapes_from=f"the config of {self.out}")
+        tensors = {k: torch.from_numpy(v) for k, v in arrays.items()}
         for name, net in self._nets().items():
             prefix = f"net.{name}."
             net.load_state_dict({k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)})
@@ -191,8 +198,15 @@ class Trainer:
                     _, _, pid, key = k.split(".", 3)
                     state.setdefault(int(pid), {})[key] = v
             sd["state"] = state
-            opt.load_state_dict(sd)
-        self.iteration, self.env_steps, self.wall = meta["iteration"], meta["env_steps"], meta["wall_s"]
+            try:
+                opt.load_state_dict(sd)
+            except (ValueError, KeyError, RuntimeError) as e:
+                raise ArtifactError(f"checkpoint {folder}: optimizer state of {name} does not fit: "
+                                    f"{one_line(e)}") from e
+        try:
+            self.iteration, self.env_steps, self.wall = meta["iteration"], meta["env_steps"], meta["wall_s"]
+        except KeyError as e:
+            raise ArtifactError(f"checkpoint {folder}/state.json lacks {e}") from e
         return True
 
     # -- metrics ------------------------------------------------------------------------

@@ -7,9 +7,14 @@ import sys
 
 import numpy as np
 
-from semnav.cliutil import atomic_path, check_writable, non_negative_int, positive_int
+from semnav.cliutil import atomic_path, check_writable, int_in, seed_int
+from semnav.errors import ConfigError
 
 DATA_FORMAT = "semnav-scans/1"
+# Issue 17: a recording is held in memory; 10^7 scans of 36 beams are ~2 GB with their poses.
+MAX_ROBOTS = 4096
+MAX_STEPS = 1_000_000
+MAX_SCANS = 10_000_000  # robots x steps
 
 
 def register(sub) -> None:
@@ -22,9 +27,12 @@ def register(sub) -> None:
                                    "a manifest.")
     p.add_argument("--town", choices=TOWNS, default="suburban", help="town to drive in (default suburban)")
     p.add_argument("--world", metavar="FILE.geojson", help="drive in this world file instead of a town")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="town and route seed (default 0)")
-    p.add_argument("--robots", type=positive_int, default=64, help="robots driven at once (default 64)")
-    p.add_argument("--steps", type=positive_int, default=3000, help="steps of 0.1 s per robot (default 3000)")
+    p.add_argument("--seed", type=seed_int, default=0, help="town and route seed, 0 to 2^63-1 (default 0)")
+    p.add_argument("--robots", type=int_in(1, MAX_ROBOTS), default=64,
+                   help=f"robots driven at once, 1 to {MAX_ROBOTS} (default 64)")
+    p.add_argument("--steps", type=int_in(1, MAX_STEPS), default=3000,
+                   help=f"steps of 0.1 s per robot, 1 to {MAX_STEPS:,}; robots x steps at most {MAX_SCANS:,} "
+                        "(default 3000)")
     p.add_argument("--out", required=True, metavar="FILE.npz", help="output file")
     p.set_defaults(func=run)
 
@@ -36,6 +44,9 @@ def run(args) -> int:
     from semnav.world.geojson import load_world
     from semnav.world.towns import make_town
 
+    if args.robots * args.steps > MAX_SCANS:
+        raise ConfigError(f"--robots {args.robots} x --steps {args.steps} is {args.robots * args.steps:,} scans; "
+                          f"a recording holds at most {MAX_SCANS:,} (it is kept in memory)")
     check_writable(args.out)
     world = load_world(args.world) if args.world else make_town(args.town, args.seed)
     spec, robot = ScanSpec(), RobotConfig()

@@ -7,7 +7,10 @@ import os
 import sys
 from pathlib import Path
 
-from semnav.cliutil import non_negative_int, positive_int
+from semnav.cliutil import int_in, seed_int
+
+MAX_TRIALS = 1000  # missions per cell: the paper's 10 take about an hour here
+MAX_WORKERS = 64
 
 
 def register_transfer(what) -> None:
@@ -19,10 +22,11 @@ def register_transfer(what) -> None:
     q = what.add_parser("transfer", help=text, description=text)
     q.add_argument("--out", default="results/transfer", help="output folder (default results/transfer)")
     q.add_argument("--tables", default="table2,table3", help="comma-separated: table2, table3 (default both)")
-    q.add_argument("--trials", type=positive_int, default=10, help="missions per cell (default 10, as the paper)")
-    q.add_argument("--seed", type=non_negative_int, default=0, help="mission seed (default 0)")
-    q.add_argument("--workers", type=positive_int, default=None,
-                   help=f"local worker processes (default: all cores, {os.cpu_count()})")
+    q.add_argument("--trials", type=int_in(1, MAX_TRIALS), default=10,
+                   help=f"missions per cell, 1 to {MAX_TRIALS} (default 10, as the paper)")
+    q.add_argument("--seed", type=seed_int, default=0, help="mission seed, 0 to 2^63-1 (default 0)")
+    q.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=None,
+                   help=f"local worker processes, 1 to {MAX_WORKERS} (default: all cores, {os.cpu_count()})")
     q.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated (default {','.join(METHODS)})")
     q.add_argument("--lidar", choices=("spinning32", "mid360"), default="spinning32", help="LiDAR pattern")
     q.set_defaults(func=run_transfer_command)
@@ -54,7 +58,7 @@ def register(sub) -> None:
     what.required = True
     q = what.add_parser("figure", help="a 3D scene, its point cloud and the scan made from it (PNG)")
     q.add_argument("--town", choices=("suburban", "urban", "rural"), default="rural")
-    q.add_argument("--seed", type=non_negative_int, default=0)
+    q.add_argument("--seed", type=seed_int, default=0, help="town seed, 0 to 2^63-1 (default 0)")
     q.add_argument("--lidar", choices=("spinning32", "mid360"), default="spinning32")
     q.add_argument("--out", default="docs/figures/sim3d_rural_bridge.png", help="PNG path")
     q.set_defaults(func=run_figure)
@@ -63,12 +67,13 @@ def register(sub) -> None:
 def run_figure(args) -> int:
     from dataclasses import replace
 
-    from semnav.cliutil import check_writable
+    from semnav.cliutil import atomic_path
     from semnav.sim3d.figure import save_scene_figure
     from semnav.sim3d.lidar import LidarConfig
     from semnav.sim3d.sim import Sim3DConfig
 
-    out = check_writable(args.out)
     cfg = replace(Sim3DConfig(), lidar=LidarConfig.preset(args.lidar))
-    print(save_scene_figure(out, args.town, args.seed, cfg=cfg))
+    with atomic_path(args.out) as tmp:
+        save_scene_figure(tmp, args.town, args.seed, cfg=cfg)
+    print(args.out)
     return 0

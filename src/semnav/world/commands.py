@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from semnav.cliutil import atomic_path, check_writable, non_negative_int
+from semnav.cliutil import atomic_path, check_writable, int_in, seed_int
+
+MAX_CLUTTER = 2000  # boxes: placing each checks the others, so 10^4 already takes minutes
 
 
 def register(sub) -> None:
@@ -15,8 +17,9 @@ def register(sub) -> None:
     src.add_argument("--town", choices=TOWNS, help="a town")
     src.add_argument("--scenario", choices=SCENARIOS, help="a one-landmark scenario")
     src.add_argument("--load", metavar="FILE", help="a world GeoJSON file to read")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="generator seed (default 0)")
-    p.add_argument("--clutter", type=non_negative_int, default=0, help="static clutter boxes to add (default 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="generator seed, 0 to 2^63-1 (default 0)")
+    p.add_argument("--clutter", type=int_in(0, MAX_CLUTTER), default=0,
+                   help=f"static clutter boxes to add, 0 to {MAX_CLUTTER} (default 0)")
     p.add_argument("--out", metavar="FILE.geojson", help="write the world as GeoJSON")
     p.add_argument("--figure", metavar="FILE.png", help="draw the world coloured by ground-truth behaviour")
     p.set_defaults(func=run)

@@ -11,7 +11,9 @@
 | field      | Polygon             | entrance [x, y]; building_index (obstacle index)   |
 | landmark   | Point               | id; kind: bridge, building, intersection           |
 
-Coordinates are metres in the world frame (x east, y north), not longitude/latitude.
+Coordinates are metres in the world frame (x east, y north), not longitude/latitude, finite and
+within +-10 km of the origin (`cliutil.MAX_EXTENT`); a world file is also refused when its regions
+cannot be overlaid (`world.validate.geometry_problems`).
 A person can draw a world in any GeoJSON editor; a broken file is reported in one line
 naming the feature at fault.
 """
@@ -19,18 +21,22 @@ naming the feature at fault.
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
+import numpy as np
 import shapely
 from shapely.geometry import LineString, Point, Polygon, mapping, shape
 
-from semnav.cliutil import atomic_path
+from semnav.cliutil import MAX_EXTENT, atomic_path
 from semnav.errors import WorldFileError
 from semnav.world.model import (HAZARD_KINDS, OBSTACLE_KINDS, REGION_KINDS, Field, Hazard, Landmark, Obstacle,
                                 Region, World, is_directional)
+from semnav.world.validate import geometry_problems
 
 FORMAT = "semnav-world/1"
 LAYERS = ("obstacle", "hazard", "region", "walkable", "route", "field", "landmark")
+MAX_FEATURES = 100_000  # a generated town has ~500; past this the overlay would take hours
 
 
 def world_to_geojson(world: World) -> dict:
@@ -73,38 +79,80 @@ def save_world(world: World, path: str | Path) -> None:
         tmp.write_text(json.dumps(world_to_geojson(world)))
 
 
-def load_world(path: str | Path) -> World:
-    """Read a world file; raises WorldFileError naming the feature at fault."""
+def read_json(path: str | Path, what: str, error=WorldFileError):
+    """The JSON document in `path`; every way reading it can fail is one `error` naming the
+    file (issue 17): missing, a folder, unreadable, not UTF-8, not JSON, nested too deep."""
     path = Path(path)
     try:
-        data = json.loads(path.read_text())
+        return json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
-        raise WorldFileError(f"{path}: no such file") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise WorldFileError(f"{path}: not valid JSON ({e})") from None
-    return world_from_geojson(data, source=str(path))
+        raise error(f"{path}: no such file") from None
+    except IsADirectoryError:
+        raise error(f"{path} is a folder, not a {what}") from None
+    except OSError as e:
+        raise error(f"{path}: cannot read ({e.strerror or e})") from None
+    except UnicodeDecodeError:
+        raise error(f"{path}: not a {what} (not UTF-8 text)") from None
+    except (json.JSONDecodeError, RecursionError) as e:
+        raise error(f"{path}: not valid JSON ({' '.join(str(e).split())})") from None
+
+
+def load_world(path: str | Path) -> World:
+    """Read a world file; raises WorldFileError naming the feature at fault."""
+    data = read_json(path, "world GeoJSON file")
+    try:
+        world = world_from_geojson(data, source=str(path))
+    except WorldFileError:
+        raise
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError, RecursionError,
+            shapely.errors.ShapelyError) as e:
+        raise WorldFileError(f"{path}: not a semnav world ({type(e).__name__}: {' '.join(str(e).split())})") from None
+    problems = geometry_problems(world)
+    if problems:
+        raise WorldFileError(f"{path}: {problems[0]}")
+    return world
+
+
+def check_coordinates(where: str, geom) -> None:
+    """Coordinates finite and within +-MAX_EXTENT m of the origin (issue 17)."""
+    xy = shapely.get_coordinates(geom)
+    if not np.isfinite(xy).all():
+        raise WorldFileError(f"{where}: coordinates must be finite numbers (found NaN or infinity)")
+    if xy.size and np.abs(xy).max() > MAX_EXTENT:
+        raise WorldFileError(f"{where}: coordinates must lie within +-{MAX_EXTENT:g} m of the origin; found "
+                             f"{np.abs(xy).max():.3g} m (world coordinates are metres, not degrees or millimetres)")
 
 
 def world_from_geojson(data: dict, source: str = "<geojson>") -> World:
     if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
         raise WorldFileError(f"{source}: expected a GeoJSON FeatureCollection")
     meta = data.get("properties") or {}
+    if not isinstance(meta, dict):
+        raise WorldFileError(f"{source}: the collection's 'properties' must be an object")
     features = data.get("features")
     if not isinstance(features, list):
         raise WorldFileError(f"{source}: 'features' must be a list")
+    if len(features) > MAX_FEATURES:
+        raise WorldFileError(f"{source}: {len(features)} features; a world holds at most {MAX_FEATURES:,}")
     obstacles, hazards, regions, walkable, routes, fields, landmarks = [], [], [], [], [], [], []
     field_building = []
     for i, feat in enumerate(features):
         where = f"{source}: feature {i}"
-        props = (feat or {}).get("properties") or {}
+        if not isinstance(feat, dict) or feat.get("type") != "Feature":
+            raise WorldFileError(f"{where}: expected a GeoJSON Feature object, got {_describe(feat)}")
+        props = feat.get("properties") or {}
+        if not isinstance(props, dict):
+            raise WorldFileError(f"{where}: 'properties' must be an object, got {_describe(props)}")
         layer = props.get("layer")
         if layer not in LAYERS:
             raise WorldFileError(f"{where}: unknown layer {layer!r}; expected one of {', '.join(LAYERS)}")
         where += f" (layer {layer!r})"
         try:
             geom = shape(feat["geometry"])
-        except (KeyError, TypeError, ValueError, AttributeError, shapely.errors.GEOSException) as e:
-            raise WorldFileError(f"{where}: unreadable geometry ({e})") from None
+        except (KeyError, TypeError, ValueError, AttributeError, IndexError, shapely.errors.ShapelyError) as e:
+            raise WorldFileError(f"{where}: unreadable geometry ({' '.join(str(e).split()) or type(e).__name__})") \
+                from None
+        check_coordinates(where, geom)
         kind = props.get("kind")
         if layer == "obstacle":
             _expect(where, geom, (Polygon, LineString))
@@ -178,6 +226,13 @@ def _kind(where: str, kind, allowed: tuple) -> None:
 
 def _xy(where: str, name: str, value) -> tuple[float, float]:
     if (not isinstance(value, (list, tuple)) or len(value) != 2
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
-        raise WorldFileError(f"{where}: '{name}' must be [x, y] in metres, got {value!r}")
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)
+            or not all(math.isfinite(v) and abs(v) <= MAX_EXTENT for v in value)):
+        raise WorldFileError(f"{where}: '{name}' must be [x, y] in metres, finite and within +-{MAX_EXTENT:g}, "
+                             f"got {_describe(value)}")
     return float(value[0]), float(value[1])
+
+
+def _describe(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else f"{text[:57]}..."
