@@ -259,6 +259,8 @@ def test_loop_idle_waiting_then_running_by_stamps():
     assert loop.on_scan(laserscan_msg(101.0)).state["status"] == "waiting"  # odometry 0.75 s old
     assert loop.on_scan(laserscan_msg(5.0)).state["status"] == "waiting"  # time restarted: stepped, not skipped
     assert len(nav.calls) == 1
+    with pytest.raises(SemnavError, match="does not stamp"):
+        loop.on_scan(laserscan_msg(0.0))
 
 
 def test_loop_guards_the_navigator():
@@ -372,8 +374,8 @@ def plan_file(tmp_path_factory):
     from semnav.maps.plan import Plan, PlanStep, save_plan
 
     path = tmp_path_factory.mktemp("plan") / "plan.yaml"
-    save_plan(Plan([PlanStep("road", "enter_intersection", 0.0), PlanStep("enter_intersection", "in_intersection", 0.0)]),
-              path)
+    steps = [PlanStep("road", "enter_intersection", 0.0), PlanStep("enter_intersection", "in_intersection", 0.0)]
+    save_plan(Plan(steps), path)
     return path
 
 
@@ -442,10 +444,13 @@ def test_node_replays_a_bag(monkeypatch, recorded_bag, plan_file, mode, distro):
     values = {kv.key: kv.value for kv in diags[-1].status[0].values}
     assert {"step_latency_ms", "step_latency_median_ms", "first_step_latency_ms", "noise_share"} <= set(values)
     assert 0.0 <= float(values["noise_share"]) <= 1.0
-    # Warm-up at start-up: the first real step costs about what the next ones do.
+    # Warm-up at start-up: the first real step costs about what the next ones do. Without it
+    # the first step took 750-840 ms (docs/ROS2.md). One sample on a shared 2-core machine:
+    # 3x the median (issue 18) plus 10 ms for a scheduler hiccup (measured: up to 4x, 7 ms).
     first, median = node.loop.first_latency, float(np.median(node.loop.latency))
-    print(f"\n{mode}: first step {first * 1e3:.2f} ms, median {median * 1e3:.2f} ms over {len(node.loop.latency)} steps")
-    assert first <= 3 * median + 2e-3, f"first step {first * 1e3:.1f} ms vs median {median * 1e3:.1f} ms"
+    print(f"\n{mode}: first step {first * 1e3:.2f} ms, median {median * 1e3:.2f} ms "
+          f"over {len(node.loop.latency)} steps")
+    assert first <= 3 * median + 10e-3, f"first step {first * 1e3:.1f} ms vs median {median * 1e3:.1f} ms"
 
 
 def test_node_uses_the_tf_mount_and_falls_back_to_parameters(monkeypatch, store):
@@ -467,6 +472,12 @@ def test_node_uses_the_tf_mount_and_falls_back_to_parameters(monkeypatch, store)
     assert np.argmin(node.loop.navigator.calls[-1][0]) == 9 and node.mount.source == "tf"
     accel = node.pubs["/cmd_vel"].sent[-1]
     assert type(accel).__name__ == "AccelStamped" and accel.accel.linear.y == pytest.approx(1.0)
+    bad = laserscan_msg(1.4, [1.0], frame="laser")
+    bad.angle_increment = 0.0  # a malformed scan: logged, and a stop goes out
+    node.subs["/scan"].callback(bad)
+    stop = node.pubs["/cmd_vel"].sent[-1]
+    assert (stop.accel.linear.x, stop.accel.linear.y) == (0.0, 0.0)
+    assert any("angle_increment" in line for level, line in node.logger.lines if level == "error")
 
 
 def test_replay_bag_drives_the_loop_offline(recorded_bag):

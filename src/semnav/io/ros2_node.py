@@ -198,7 +198,8 @@ class Mount:
 
     @classmethod
     def from_params(cls, p: NodeParams) -> "Mount":
-        cr, sr, cp, sp = math.cos(p.mount_roll), math.sin(p.mount_roll), math.cos(p.mount_pitch), math.sin(p.mount_pitch)
+        cr, sr = math.cos(p.mount_roll), math.sin(p.mount_roll)
+        cp, sp = math.cos(p.mount_pitch), math.sin(p.mount_pitch)
         cy, sy = math.cos(p.mount_yaw), math.sin(p.mount_yaw)
         rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
         ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
@@ -544,6 +545,9 @@ class NavigatorLoop:
     def on_scan(self, msg, mount: Mount = IDENTITY_MOUNT) -> "StepOutput | None":
         t0 = time.perf_counter()
         stamp = stamp_seconds(msg.header)
+        if stamp == 0.0:
+            raise SemnavError("scan header stamp is 0: the LiDAR driver does not stamp its messages, and the node "
+                              "times everything by header stamps; fix the driver's stamping (or its use_sim_time)")
         if self.last_step is not None and stamp >= self.last_step - 1.0 \
                 and stamp - self.last_step < MIN_STEP_SHARE * self.params.dt:
             return None  # too soon (a stamp more than 1 s in the past: time restarted, step)
@@ -699,8 +703,6 @@ def make_loop(params: NodeParams, navigator=None, plan=None) -> NavigatorLoop:
     if navigator is None:
         navigator, plan = make_navigator(params)
     loop = NavigatorLoop(navigator, params)
-    if plan is not None:
-        loop.plan = plan
     loop.warm_up()
     if plan is not None:
         loop.start_plan(plan)
@@ -796,7 +798,7 @@ def make_node(navigator=None, node_name: str = "semnav", plan=None):
         def _scan(self, msg) -> None:
             try:
                 out = self.loop.on_scan(msg, self._sensor_mount(msg))
-            except SemnavError as e:
+            except (SemnavError, ValueError) as e:  # a malformed message: say why, command a stop
                 self.get_logger().error(str(e))
                 self._publish_command(msg.header, Command.stop())
                 return
