@@ -115,3 +115,16 @@ def test_ancestor_tables_reproduce_the_tree_walk(shipped):
         climbs = born[node] >= lam
         steps = int(np.argmin(climbs)) if not climbs.all() else len(climbs)
         assert chain[node, steps] + cm.root == pc
+
+
+def test_the_node_takes_classifier_onnx_as_its_model(exported, shipped, held_out, tmp_path):
+    from semnav.errors import ConfigError
+    from semnav.io.ros2_node import load_classifier
+
+    folder, _ = exported
+    clf = load_classifier(str(folder / "classifier.onnx"))
+    assert isinstance(clf, OnnxClassifier) and clf.spec == shipped.spec
+    np.testing.assert_array_equal(clf.predict(held_out[:50]).behaviour, shipped.predict(held_out[:50]).behaviour)
+    with pytest.raises(ConfigError, match="does not exist"):
+        load_classifier(str(tmp_path / "none.onnx"))
+    assert load_classifier("") is None  # the shipped model
