@@ -18,7 +18,8 @@ def generate_launch_description():
     use_sim_time = LaunchConfiguration("use_sim_time")
     return LaunchDescription([
         DeclareLaunchArgument(
-            "params_file", default_value=PathJoinSubstitution([FindPackageShare("semnav_ros"), "config", "params.yaml"]),
+            "params_file",
+            default_value=PathJoinSubstitution([FindPackageShare("semnav_ros"), "config", "params.yaml"]),
             description="YAML file with the node's parameters (topics, frames, QoS, model, limits)"),
         DeclareLaunchArgument("plan", default_value="",
                               description="plan file (YAML or JSON of `semnav plan`); empty: wait for a goal"),

@@ -400,7 +400,8 @@ def export_onnx(out: str | Path, classifier=None, policies: dict | None = None,
             spec = classifier.spec
             latent = classifier.config.vae.latent_dim
             err = export_module(encoder_module(classifier), encoder_example(spec), tmp / "encoder.onnx",
-                                "ranges", "embedding", {"ranges": ["batch", spec.n_beams], "embedding": ["batch", latent]})
+                                "ranges", "embedding",
+                                {"ranges": ["batch", spec.n_beams], "embedding": ["batch", latent]})
             networks["encoder"] = {"file": "encoder.onnx", "input": ["ranges", ["batch", spec.n_beams], "m"],
                                    "output": ["embedding", ["batch", classifier.config.vae.latent_dim]],
                                    "max_abs_error_vs_torch": err, "scan_spec": spec.to_dict(),
