@@ -15,11 +15,13 @@ time, so a killed sweep resumes where it stopped.
 from __future__ import annotations
 
 import csv
+import io
 import json
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+from semnav.cliutil import atomic_path
 from semnav.experiments import paper
 from semnav.experiments.stats import wilson_interval
 from semnav.experiments.sweep import Trial, run_sweep
@@ -117,14 +119,38 @@ def run_trial_batch(batch: list[Trial]) -> list[dict]:
 # --- tables -----------------------------------------------------------------------------------
 
 def cell_stats(records: list[dict]) -> dict:
-    """Success rate, trial count, Wilson 95% interval and failure reasons of one cell."""
+    """Success rate (judged by place), trial count, Wilson 95% interval, failure reasons,
+    success per task (bridge, building, intersection; long) and the secondary
+    behaviour-label measure (`label_success`: the plan's labels passed in order, which
+    the wrong facade of the right building passes) of one cell."""
     n = len(records)
     k = sum(bool(r["success"]) for r in records)
     lo, hi = wilson_interval(k, n)
     reasons: dict[str, int] = {}
+    by_task: dict[str, dict] = {}
     for r in records:
         reasons[r["reason"]] = reasons.get(r["reason"], 0) + 1
-    return {"success": k / n if n else float("nan"), "n": n, "ci95": [lo, hi], "reasons": reasons}
+        task = by_task.setdefault(r["task"], {"success": 0, "n": 0})
+        task["success"] += bool(r["success"])
+        task["n"] += 1
+    labels = [bool(r["label_success"]) for r in records if "label_success" in r]
+    return {"success": k / n if n else float("nan"), "n": n, "ci95": [lo, hi], "reasons": reasons,
+            "by_task": {t: {"success": v["success"] / v["n"], "n": v["n"]} for t, v in sorted(by_task.items())},
+            "label_success": sum(labels) / len(labels) if labels else None}
+
+
+def cell_notes(rows: list[dict], keys: list[str]) -> list[str]:
+    """Markdown lines: per cell, the failure reasons, success per task and the label measure."""
+    lines = ["", "Per cell: failure reasons; success per task; the secondary behaviour-label measure "
+             "(labels passed in order, not judged by place):", ""]
+    for row in rows:
+        for k in keys:
+            cell = row["cells"][k]
+            reasons = ", ".join(f"{r}: {n}" for r, n in sorted(cell["reasons"].items()))
+            tasks = ", ".join(f"{t} {v['success']:.2f} (n={v['n']})" for t, v in cell.get("by_task", {}).items())
+            label = "" if cell.get("label_success") is None else f"; label measure {cell['label_success']:.2f}"
+            lines.append(f"- {row['condition']} {k}: {reasons}; {tasks}{label}")
+    return lines
 
 
 def aggregate(table: str, trials: list[Trial], results: dict[str, dict]) -> list[dict]:
@@ -161,8 +187,9 @@ def write_table(table: str, rows: list[dict], out: Path, meta: dict) -> list[Pat
     keys = list(rows[0]["cells"]) if rows else []
     header = ["condition"] + [f"{k} (ours)" for k in keys] + [f"{k} (paper)" for k in keys]
     md = [f"# {table}: mission success rate", "",
-          f"{meta['trials']} trials per cell, seed {meta['seed']}; 95% Wilson interval in brackets; "
-          f"paper's number in the right-hand columns (-: not reported).", "",
+          f"{meta['trials']} trials per cell, seed {meta['seed']}; success judged by place (the route's regions "
+          f"of the true map in order, stopped in the final one: semnav.experiments.judge); 95% Wilson interval "
+          f"in brackets; paper's number in the right-hand columns (-: not reported).", "",
           "| condition | " + " | ".join(f"{k}" for k in keys) + " | " + " | ".join(f"paper {k}" for k in keys) + " |",
           "|---" * (1 + 2 * len(keys)) + "|"]
     csv_rows = []
@@ -172,18 +199,19 @@ def write_table(table: str, rows: list[dict], out: Path, meta: dict) -> list[Pat
         theirs = ["-" if c["paper"] is None else f"{c['paper']:.2f}" for c in cells]
         md.append(f"| {row['condition']} | " + " | ".join(ours) + " | " + " | ".join(theirs) + " |")
         csv_rows.append([row["condition"]] + [f"{c['success']:.4f}" for c in cells] + theirs)
-    md += ["", "Failure reasons per cell:", ""]
-    for row in rows:
-        for k in keys:
-            reasons = ", ".join(f"{r}: {n}" for r, n in sorted(row["cells"][k]["reasons"].items()))
-            md.append(f"- {row['condition']} {k}: {reasons}")
-    paths = [out / f"{table}.md", out / f"{table}.csv", out / f"{table}.json"]
-    paths[0].write_text("\n".join(md) + "\n")
-    with open(paths[1], "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(header)
-        w.writerows(csv_rows)
-    paths[2].write_text(json.dumps({"table": table, **meta, "rows": rows}, indent=1))
+    md += cell_notes(rows, keys)
+    return write_table_files(out / table, md, [header] + csv_rows, {"table": table, **meta, "rows": rows})
+
+
+def write_table_files(prefix: Path, md: list[str], csv_rows: list[list[str]], payload: dict) -> list[Path]:
+    """PREFIX.md, .csv and .json, each written atomically (a killed run leaves the old
+    file or none, never half a table)."""
+    table_csv = io.StringIO()
+    csv.writer(table_csv).writerows(csv_rows)
+    paths = [prefix.with_name(f"{prefix.name}.{ext}") for ext in ("md", "csv", "json")]
+    for path, text in zip(paths, ("\n".join(md) + "\n", table_csv.getvalue(), json.dumps(payload, indent=1))):
+        with atomic_path(path) as tmp:
+            tmp.write_text(text)
     return paths
 
 

@@ -100,6 +100,17 @@ class NavigatorConfig:
     #                        in_intersection); a crossing that showed fewer was a road bend, undone (0: off)
     arm_range: float | None = None  # m; a beam this long looks down an arm (None: no return at all,
     #                        within 1% of the scan's range_max; a bend's end wall, metres off, is not an arm)
+    facade_sense: bool = True  # on building steps, steer along the wall beside the robot in the sense
+    #                        (clockwise or not) in which the plan's bearings turn round the corner
+    facade_range: float = 6.0  # m; a return this close on a building step is the wall to follow
+    facade_standoff: float = 2.0  # m from the wall the steering holds (the middle of a facade's 4 m band)
+    facade_gain: float = np.deg2rad(20.0)  # rad per metre off the standoff, turned toward or away from the wall
+    facade_guard: bool = True  # ... and a robot travelling along that wall against the sense is turned
+    #                        round (accelerated at turn_accel along the wall) whatever the policy asks
+    turn_accel: float = 2.0  # m/s^2
+    facade_identify: bool = True  # a facade reached before the plan's corner whose way along matches the
+    #                        bearing beyond that corner is the facade beyond it (the robot met the
+    #                        building at that corner)
 
 
 @dataclass
@@ -175,6 +186,8 @@ class SemanticNavigator:
         self._t = 0.0
         self._c = _Counters()
         self._state: NavigatorState | None = None
+        self._senses = rounding_senses(plan)
+        self._wall_tangent: float | None = None  # rad, the way along the wall in the plan's sense, this step
 
     def act(self, observation: Observation) -> np.ndarray:
         accel, _ = self.step(observation.scan, observation.yaw, observation.velocity)
@@ -236,6 +249,11 @@ class SemanticNavigator:
         for policy, members, requests in asks.values():
             cur, start, goal, bearing = (np.array(col) for col in zip(*requests))
             accel[members] = policy.act(scans[members], velocity[members], yaw[members], cur, start, goal, bearing)
+        for k, nav in enumerate(navigators):
+            if nav.config.facade_guard and nav._status is Status.RUNNING and nav._wall_tangent is not None:
+                way = np.array([np.cos(nav._wall_tangent), np.sin(nav._wall_tangent)])
+                if float(velocity[k] @ way) < 0.0:
+                    accel[k] = nav.config.turn_accel * way
         for members in filtered.values():
             nav = navigators[members[0]]
             accel[members] = safe_accelerations(scans[members], yaw[members], velocity[members], accel[members],
@@ -273,6 +291,7 @@ class SemanticNavigator:
                     and self._heading_agrees(steps[reached]) and not self._back_too_soon(current):
                 back = self._bend_undone(reached)
                 self._subgoal = reached + 1 if back is None else back
+                self._subgoal += self._facade_ahead(reached, ranges, yaw)
                 if self._subgoal >= len(steps) and cfg.settle_credit:
                     self._c.settled_before = min(self._time_beyond_before_final(), self._t - self._c.advanced_at)
                 self._c.advanced_at = self._t
@@ -398,6 +417,25 @@ class SemanticNavigator:
         entries = [k for k in range(reached + 1) if steps[k].goal == "enter_intersection"]
         return entries[-1] if entries else None
 
+    def _facade_ahead(self, reached: int, ranges: np.ndarray, yaw: float) -> int:
+        """Plan steps to skip when the facade just reached (`reached` enters along_building
+        before the plan's corner) is already the one beyond the corner: a robot that met
+        the building at that corner rounds it before it reads the first facade. The way
+        along a wall in the plan's sense points toward the corner on the first facade and
+        away from it on the next, so when the wall beside the robot runs nearer the bearing
+        of the step after the corner (around -> along) than of the step to it (along ->
+        around), it is 2 steps ahead; else 0."""
+        steps, cfg = self.plan.steps, self.config
+        sense = self._senses[reached]
+        if not cfg.facade_identify or not sense or reached + 2 >= len(steps) or steps[reached].goal != "along_building":
+            return 0
+        to_corner, beyond = steps[reached + 1], steps[reached + 2]
+        wall = nearest_wall(ranges, self.spec, cfg.facade_range)
+        if (to_corner.goal, beyond.goal) != ("around_building", "along_building") or wall is None:
+            return 0
+        way = yaw + self.spec.angles[wall[0]] - sense * np.pi / 2
+        return 2 if abs(_wrap(way - beyond.bearing)) < abs(_wrap(way - to_corner.bearing)) else 0
+
     def _heading_agrees(self, step) -> bool:
         """False when `step` enters a gated behaviour while the robot travels away from its
         bearing (a road L-bend read as an intersection arm, or the way back to a bridge), or
@@ -419,6 +457,10 @@ class SemanticNavigator:
         junction's core, a bearing between two arms (a rotated map) sent the policy down the
         wrong one. No open beam, no travel yet, or any other step: the plan's bearing."""
         cfg, bearing = self.config, float(step.bearing)
+        self._wall_tangent = None
+        sense = self._senses[min(self._subgoal, len(self._senses) - 1)]
+        if cfg.facade_sense and sense and step.goal in _FACADE and step.start in _AT_BUILDING:
+            return self._along_wall(ranges, yaw, bearing, sense)
         moving = float(np.linalg.norm(self._c.travel)) >= cfg.stuck_speed
         if not cfg.steer or step.start not in cfg.steer_from or not moving:
             return bearing
@@ -429,6 +471,21 @@ class SemanticNavigator:
             return bearing
         candidates = beams[open_road]
         return float(_wrap(candidates[np.argmax(np.cos(candidates - bearing))]))
+
+    def _along_wall(self, ranges: np.ndarray, yaw: float, bearing: float, sense: int) -> float:
+        """The bearing along the wall nearest the robot, in the plan's `sense` round the
+        building (+1 counter-clockwise, the building on the left), turned toward the wall
+        when farther than `facade_standoff` and away when closer. No wall within
+        `facade_range`: the plan's bearing."""
+        cfg = self.config
+        wall = nearest_wall(ranges, self.spec, cfg.facade_range)
+        if wall is None:
+            return bearing
+        k, distance = wall
+        to_wall = yaw + self.spec.angles[k]
+        offset = np.clip(cfg.facade_gain * (distance - cfg.facade_standoff), -np.pi / 4, np.pi / 4)
+        self._wall_tangent = float(_wrap(to_wall - sense * np.pi / 2))
+        return float(_wrap(to_wall - sense * (np.pi / 2 - offset)))
 
     def _landmark(self, start: str, goal: str) -> str:
         return LANDMARK_OF[goal] or LANDMARK_OF[start] or self.config.fallback_landmark
@@ -456,11 +513,47 @@ class SemanticNavigator:
 
 
 _CROSSING = ("in_intersection", "exit_intersection")  # step goals while a robot crosses a core
+_FACADE = ("along_building", "around_building")  # step goals while a robot goes round a building
+_AT_BUILDING = ("past_building", "along_building", "around_building")
+
+
+def rounding_senses(plan: Plan) -> list[int]:
+    """For each plan step, +1 when the building it goes round is rounded counter-clockwise
+    (the building on the robot's left), -1 clockwise, 0 on steps of no building or of one
+    whose corner the plan does not round. The sense is the sign of the turn from the
+    bearing toward the corner (along -> around) to the bearing along the facade beyond it
+    (around -> along): rotation, scale, translation and moderate skew of the map keep that
+    sign, so it survives the distortions that the bearings suffer."""
+    steps = plan.steps
+    senses = [0] * len(steps)
+    for p in range(len(steps) - 1):
+        a, b = steps[p], steps[p + 1]
+        if (a.start, a.goal, b.goal) != ("along_building", "around_building", "along_building"):
+            continue
+        sense = 1 if float(_wrap(b.bearing - a.bearing)) > 0 else -1
+        first, last = p, p + 1  # spread over the whole visit of this building
+        while first > 0 and steps[first - 1].goal in _AT_BUILDING:
+            first -= 1
+        while last + 1 < len(steps) and steps[last + 1].start in _AT_BUILDING and steps[last + 1].goal in _FACADE:
+            last += 1
+        for k in range(first, last + 1):
+            senses[k] = sense
+    return senses
 
 
 def _wrap(angle):
     """Angles (rad) wrapped into (-pi, pi]."""
     return np.angle(np.exp(1j * np.asarray(angle)))
+
+
+def nearest_wall(ranges: np.ndarray, spec: ScanSpec, max_range: float) -> tuple[int, float] | None:
+    """(beam, range) of the nearest return closer than `max_range`, or None: beside a
+    straight wall, the foot of the perpendicular to it."""
+    hit = ranges < min(max_range, 0.99 * spec.range_max)
+    if not hit.any():
+        return None
+    k = int(np.flatnonzero(hit)[np.argmin(ranges[hit])])
+    return k, float(ranges[k])
 
 
 def open_directions(open_beams: np.ndarray, min_beams: int = 2) -> int:

@@ -37,7 +37,7 @@ import numpy as np
 
 from semnav.errors import ConfigError
 from semnav.experiments.judge import judge
-from semnav.experiments.reproduce import cell_stats
+from semnav.experiments.reproduce import cell_notes, cell_stats, write_table_files
 from semnav.maps.distortions import DistortionConfig, distort_map, parse_distortions
 from semnav.maps.missions import Mission, MissionConfig, sample_missions
 from semnav.maps.overhead import OverheadMap
@@ -338,16 +338,13 @@ def _run_sweep_batch(batch: list, factories, cfg: Sim3DConfig) -> list[dict]:
 
 def write_transfer_table(table: str, rows: list[dict], out: Path, meta: dict) -> list[Path]:
     """`<out>/transfer_<table>.md`, `.csv` and `.json`."""
-    import csv
-    import json
-
     out.mkdir(parents=True, exist_ok=True)
     keys = list(rows[0]["cells"]) if rows else []
     title = {"table2": "Table II (generalisation to new towns)", "table3": "Table III (clutter)"}[table]
     md = [f"# Transfer to 3D, {title}: mission success rate", "",
           f"Car-like robot (kinematic bicycle) with a 32-channel 3D LiDAR; 2D-trained models, no retraining; "
-          f"30 deg perspective skew on the map. {meta['trials']} trials per cell, seed {meta['seed']}; "
-          f"95% Wilson interval in brackets; the paper's CARLA number (semantic method only) in the "
+          f"30 deg perspective skew on the map. Success judged by place (semnav.experiments.judge). "
+          f"{meta['trials']} trials per cell, seed {meta['seed']}; 95% Wilson interval in brackets; the paper's CARLA number (semantic method only) in the "
           f"right-hand columns (-: not reported).", ""]
     several = len(meta.get("models", [])) > 1  # the shipped models changed between trials
     for k, models in enumerate(meta.get("models", []), start=1):
@@ -367,16 +364,7 @@ def write_transfer_table(table: str, rows: list[dict], out: Path, meta: dict) ->
         md.append(f"| {row['condition']} | " + " | ".join(ours) + " | " + " | ".join(theirs) + " |")
         csv_rows.append([row["condition"]] + [f"{c['success']:.4f}" for c in cells] + [str(c["n"]) for c in cells]
                         + theirs)
-    md += ["", "Failure reasons per cell:", ""]
-    for row in rows:
-        for k in keys:
-            reasons = ", ".join(f"{r}: {n}" for r, n in sorted(row["cells"][k]["reasons"].items()))
-            md.append(f"- {row['condition']} {k}: {reasons}")
-    paths = [out / f"transfer_{table}.{ext}" for ext in ("md", "csv", "json")]
-    paths[0].write_text("\n".join(md) + "\n")
-    with open(paths[1], "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["condition"] + keys + [f"n {k}" for k in keys] + [f"paper {k}" for k in keys])
-        w.writerows(csv_rows)
-    paths[2].write_text(json.dumps({"table": f"transfer_{table}", **meta, "rows": rows}, indent=1))
-    return paths
+    md += cell_notes(rows, keys)
+    header = ["condition"] + keys + [f"n {k}" for k in keys] + [f"paper {k}" for k in keys]
+    return write_table_files(out / f"transfer_{table}", md, [header] + csv_rows,
+                             {"table": f"transfer_{table}", **meta, "rows": rows})
