@@ -150,7 +150,8 @@ def read_manifest(folder: str | Path, kind: str, format_version: int) -> dict:
     if manifest.get("kind") != kind:
         raise ArtifactError(f"{path} describes a {manifest.get('kind')!r} artifact, expected {kind!r}")
     if manifest.get("format_version") != format_version:
-        raise ArtifactError(f"{path} has format version {manifest.get('format_version')}, this semnav reads {format_version}")
+        raise ArtifactError(f"{path} has format version {manifest.get('format_version')}, "
+                            f"this semnav reads {format_version}")
     return manifest
 
 
@@ -160,6 +161,10 @@ def load_npz(path: str | Path) -> dict[str, np.ndarray]:
     if not path.is_file():
         raise ArtifactError(f"{path} is missing" if not path.exists() else f"{path} is not a file")
     try:
+        with path.open("rb") as f:
+            magic = f.read(4)
+        if magic not in (b"PK\x03\x04", b"PK\x05\x06", b"\x93NUM"):  # zip (npz) or .npy
+            raise ValueError("no zip header" if magic else "the file is empty")
         data = np.load(path, allow_pickle=False)
         if not isinstance(data, np.lib.npyio.NpzFile):
             raise ValueError("a single .npy array, not an npz archive")

@@ -314,7 +314,8 @@ def map_from_geojson(data: dict, name: str = "map") -> OverheadMap:
             if not isinstance(props, dict):
                 raise TypeError("'properties' is not an object")
             layer = props.get("layer", "segment")
-            geom = shape(feat["geometry"])
+            with np.errstate(invalid="ignore"):  # NaN coordinates are refused just below
+                geom = shape(feat["geometry"])
         except Exception as e:  # any malformed geometry is the user's file at fault
             raise WorldFileError(f"{where}: unreadable geometry ({' '.join(str(e).split()) or type(e).__name__})") \
                 from None

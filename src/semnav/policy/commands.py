@@ -175,11 +175,11 @@ def _report(args: argparse.Namespace) -> int:
     if args.policies is not None and len(args.policies) != len(args.landmarks):
         raise ConfigError("give one --policies folder per --landmarks entry")
     out = Path(args.out)
+    policies = [TransitionPolicy.load_any(args.policies[k]) if args.policies else TransitionPolicy.load_default(lm)
+                for k, lm in enumerate(args.landmarks)]  # every folder checked before any work or output
     out.mkdir(parents=True, exist_ok=True)
     rows = []
-    for k, landmark in enumerate(args.landmarks):
-        policy = (TransitionPolicy.load_any(args.policies[k]) if args.policies
-                  else TransitionPolicy.load_default(landmark))
+    for landmark, policy in zip(args.landmarks, policies):
         for err in args.bearing_errors:
             res = evaluate(policy, landmark, episodes=args.episodes, bearing_error_deg=err, seed=args.seed,
                            progress=True)

@@ -17,9 +17,14 @@ def _read(run: Path) -> dict[str, np.ndarray]:
     path = run / "metrics.csv"
     if not path.is_file():
         raise SemnavError(f"{path} is missing: {run} is not a training run folder")
-    with path.open() as f:
-        rows = list(csv.DictReader(f))
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]} if rows else {}
+    try:
+        with path.open() as f:
+            rows = list(csv.DictReader(f))
+        if not rows:
+            raise ValueError("no rows")
+        return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    except (ValueError, TypeError, KeyError, UnicodeDecodeError, csv.Error) as e:
+        raise SemnavError(f"{path} is not a metrics table ({' '.join(str(e).split())})") from None
 
 
 def _smooth(y: np.ndarray, k: int = 5) -> np.ndarray:
@@ -43,8 +48,9 @@ def plot_learning_curves(runs: list[Path], out: Path) -> Path:
     fig, axes = plt.subplots(1, len(PANELS), figsize=(4.2 * len(PANELS), 3.4))
     for run in runs:
         data = _read(Path(run))
-        if not data:
-            continue
+        missing = [k for k in ("env_steps", *(key for key, _ in PANELS)) if k not in data]
+        if missing:
+            raise SemnavError(f"{Path(run) / 'metrics.csv'} lacks the column(s) {', '.join(missing)}")
         x = data["env_steps"] / 1e6
         for ax, (key, title) in zip(axes, PANELS):
             ax.plot(x, _smooth(data[key]), label=Path(run).name)

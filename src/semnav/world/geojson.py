@@ -148,7 +148,8 @@ def world_from_geojson(data: dict, source: str = "<geojson>") -> World:
             raise WorldFileError(f"{where}: unknown layer {layer!r}; expected one of {', '.join(LAYERS)}")
         where += f" (layer {layer!r})"
         try:
-            geom = shape(feat["geometry"])
+            with np.errstate(invalid="ignore"):  # NaN coordinates are refused just below
+                geom = shape(feat["geometry"])
         except (KeyError, TypeError, ValueError, AttributeError, IndexError, shapely.errors.ShapelyError) as e:
             raise WorldFileError(f"{where}: unreadable geometry ({' '.join(str(e).split()) or type(e).__name__})") \
                 from None
