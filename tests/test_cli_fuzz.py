@@ -188,6 +188,16 @@ def inputs(tmp_path_factory):
         broken_copy(default_model_path(), root / "models" / case, name, breaker)
     for case, name, breaker, _ in POLICY_CASES:
         broken_copy(POLICY, root / "policies" / case, name, breaker)
+    (root / "garbage.bag").write_bytes(bytes(range(256)) * 12)
+    (root / "empty.bag").write_bytes(b"")
+    (root / "ros2-no-metadata").mkdir()
+    for name, scan, extra in (("kitti-truncated-bin", b"\x00" * 1001, {}),
+                              ("kitti-bad-poses", np.ones((10, 4), np.float32).tobytes(), {"poses.txt": "garbage\n"}),
+                              ("kitti-bad-times", np.ones((10, 4), np.float32).tobytes(), {"times.txt": "a b\n"})):
+        (root / name / "velodyne").mkdir(parents=True)
+        (root / name / "velodyne" / "000000.bin").write_bytes(scan)
+        for file, text in extra.items():
+            (root / name / file).write_text(text)
     run = root / "run-bad-metrics"
     run.mkdir()
     (run / "metrics.csv").write_text("iteration,env_steps\n1,abc\n")
@@ -299,6 +309,19 @@ ARGUMENT_CASES = {
     "ingest-rosbag-missing": ["ingest", "rosbag", "{out}-none", "--lidar-topic", "/scan", "--out", "{out}.npz"],
     "ingest-rosbag-rate-negative": ["ingest", "rosbag", "{out}-none", "--lidar-topic", "/scan", "--out",
                                     "{out}.npz", "--rate", "-1"],
+    "ingest-rosbag-garbage": ["ingest", "rosbag", "{inputs}/garbage.bag", "--lidar-topic", "/scan", "--out",
+                              "{out}.npz"],
+    "ingest-rosbag-empty": ["ingest", "rosbag", "{inputs}/empty.bag", "--lidar-topic", "/scan", "--out", "{out}.npz"],
+    "ingest-rosbag-no-metadata": ["ingest", "rosbag", "{inputs}/ros2-no-metadata", "--lidar-topic", "/scan",
+                                  "--out", "{out}.npz"],
+    "ingest-kitti-truncated-bin": ["ingest", "kitti", "{inputs}/kitti-truncated-bin", "--out", "{out}.npz",
+                                   "--min-height", "-1", "--max-height", "1"],
+    "ingest-kitti-bad-poses": ["ingest", "kitti", "{inputs}/kitti-bad-poses", "--out", "{out}.npz",
+                               "--min-height", "-1", "--max-height", "1"],
+    "ingest-kitti-bad-times": ["ingest", "kitti", "{inputs}/kitti-bad-times", "--out", "{out}.npz",
+                               "--min-height", "-1", "--max-height", "1"],
+    "ingest-kitti-no-scans": ["ingest", "kitti", "{inputs}/ros2-no-metadata", "--out", "{out}.npz",
+                              "--min-height", "-1", "--max-height", "1"],
     "transfer-trials-huge": ["reproduce", "transfer", "--out", "{out}", "--trials", BIG],
     "transfer-workers-zero": ["reproduce", "transfer", "--out", "{out}", "--workers", "0"],
     "sim3d-figure-seed-negative": ["sim3d", "figure", "--seed", "-1", "--out", "{out}.png"],

@@ -146,7 +146,13 @@ def read_kitti_sequence(seq_dir: str | Path, spec: ScanSpec, cfg: PointCloudToSc
     times_file = seq / "times.txt"
     time = np.full(n, np.nan)
     if times_file.is_file():
-        time = np.loadtxt(times_file, dtype=np.float64, ndmin=1)
+        try:
+            time = np.loadtxt(times_file, dtype=np.float64, ndmin=1)
+        except (ValueError, UnicodeDecodeError) as e:
+            raise SemnavError(f"{times_file} is not one time in seconds per line: {' '.join(str(e).split())}") \
+                from None
+        if time.ndim != 1 or not np.isfinite(time).all():
+            raise SemnavError(f"{times_file} must hold one finite time in seconds per line")
         if len(time) != n:
             raise SemnavError(f"{times_file} has {len(time)} times for {n} scans")
         if pose_file is not None and n > 1:

@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from safetensors.torch import save_file
 
+from semnav.cliutil import atomic_path
 from semnav.errors import ConfigError
 from semnav.io.artifacts import ArtifactError, artifact_file, load_safetensors, one_line, staged_folder
 from semnav.policy.env import EnvConfig, TransitionVecEnv, make_pool
@@ -222,9 +223,12 @@ class Trainer:
         path = self._metrics_path()
         if not path.is_file():
             return
-        with path.open() as f:
-            rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= self.iteration]
-        with path.open("w", newline="") as f:
+        try:
+            with path.open() as f:
+                rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= self.iteration]
+        except (ValueError, KeyError, TypeError, UnicodeDecodeError, csv.Error) as e:
+            raise ArtifactError(f"{path} is not a metrics table ({one_line(e)}); move it aside to resume") from e
+        with atomic_path(path) as tmp, tmp.open("w", newline="") as f:  # a kill here keeps the old table
             w = csv.DictWriter(f, fieldnames=self.METRICS)
             w.writeheader()
             w.writerows(rows)
@@ -246,7 +250,8 @@ class Trainer:
             self._trim_metrics()
         elif self._metrics_path().exists():
             self._metrics_path().unlink()
-        (self.out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+        with atomic_path(self.out / "config.json") as tmp:
+            tmp.write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
         seeds = np.arange(cfg.pool_size) + 100_000 * (cfg.seed + 1)
         self.pool = make_pool(cfg.env, seeds, progress=self.progress)
         from tqdm import tqdm
