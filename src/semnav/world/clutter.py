@@ -9,15 +9,19 @@ import shapely
 from shapely import affinity
 from shapely.geometry import LineString, box
 
+from semnav.errors import ConfigError
 from semnav.world.model import Obstacle, World
 
 CLUTTER_SIZE = (0.6, 1.5)  # m, side of a clutter box
+MAX_CLUTTER = 2000  # boxes: placing each checks the others, so 10^4 already takes minutes (issue 17)
 CLEAR_PASSAGE = 2.2  # m kept free either side of every road's centre line
 
 
 def with_static_clutter(world: World, count: int, seed: int) -> World:
     """A copy of `world` with up to `count` boxes on roads and in fields, never on a deck
     or in an intersection, and never within CLEAR_PASSAGE of a road's centre line."""
+    if isinstance(count, bool) or not isinstance(count, (int, np.integer)) or not 0 <= count <= MAX_CLUTTER:
+        raise ConfigError(f"clutter count must be an integer in [0, {MAX_CLUTTER}], got {count!r}")
     rng = np.random.default_rng(seed)
     keep_clear = [r.geometry for r in world.regions if r.kind in ("bridge_deck", "intersection_core", "bridge_end")]
     keep_clear += [ln.buffer(CLEAR_PASSAGE) for ln in world.routes]

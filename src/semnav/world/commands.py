@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 from semnav.cliutil import atomic_path, check_writable, int_in, seed_int
-
-MAX_CLUTTER = 2000  # boxes: placing each checks the others, so 10^4 already takes minutes
+from semnav.world.clutter import MAX_CLUTTER
 
 
 def register(sub) -> None:

@@ -12,7 +12,7 @@ from shapely import affinity
 from semnav.errors import ConfigError
 from semnav.world.builder import BridgeSpec, BuildingSpec, FieldSpec, RoadGraph, RoadSpec, build_world
 from semnav.world.model import Field, Hazard, Landmark, Obstacle, Region, World, valid_polygons
-from semnav.world.validate import repair_world
+from semnav.world.validate import check_seed, repair_world
 
 SCENARIOS = ("bridge", "building", "intersection")
 MAX_DRAWS = 5  # draws of a scenario before giving up (none has needed a second one)
@@ -22,6 +22,7 @@ def make_scenario(kind: str, seed: int) -> World:
     """A randomised one-landmark world: `bridge`, `building` or `intersection`."""
     if kind not in SCENARIOS:
         raise ConfigError(f"unknown scenario {kind!r}; expected one of {', '.join(SCENARIOS)}")
+    check_seed(seed)
     # Issue 17: repaired (snapped to a millimetre grid) where the overlay fails, redrawn from
     # the next stream of the seed should that not help; a valid scenario is returned as drawn.
     for attempt in range(MAX_DRAWS):

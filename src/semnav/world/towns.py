@@ -24,7 +24,7 @@ from semnav.errors import ConfigError
 from semnav.world.builder import (ARM_LENGTH, BRIDGE_END_LENGTH, BridgeSpec, BuildingSpec, FieldSpec, RoadGraph,
                                   RoadSpec, build_world)
 from semnav.world.model import World
-from semnav.world.validate import repair_world
+from semnav.world.validate import check_seed, repair_world
 
 MAX_DRAWS = 5  # draws of a town before giving up (none has needed a second one)
 
@@ -76,6 +76,7 @@ def make_town(name: str, seed: int = 0) -> World:
     """The town `name` (suburban, urban, rural, or the randomised `varied`) generated from `seed`."""
     if name not in TOWNS:
         raise ConfigError(f"unknown town {name!r}; expected one of {', '.join(TOWNS)}")
+    check_seed(seed)
     # Issue 17: a drawn town whose geometry the overlay cannot handle is repaired (snapped to
     # a millimetre grid), or, should that fail, redrawn from the next stream of the seed;
     # a town without problems is returned exactly as drawn.

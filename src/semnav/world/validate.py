@@ -16,15 +16,23 @@ from __future__ import annotations
 import math
 from dataclasses import replace
 
+import numpy as np
 import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
 
+from semnav.errors import ConfigError
 from semnav.world.model import REGION_PRIORITY, Region, World, valid_polygons
 
 # m: grids the repair snaps to, finest first. 1 mm is far below anything a robot, a LiDAR
 # beam (15 m range, 10 deg apart) or a map segment (>= 1 m^2) can resolve.
 REPAIR_GRIDS = (1e-3, 1e-2)
+
+
+def check_seed(seed) -> None:
+    """A generator seed: an integer in [0, 2^63) (numpy seeds are unsigned; manifests keep int64)."""
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2 ** 63:
+        raise ConfigError(f"a generator seed must be an integer in [0, 2^63), got {seed!r}")
 
 
 def geometry_problems(world: World) -> list[str]:
