@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import errno
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -439,3 +440,40 @@ def test_the_same_commands_accept_good_inputs(inputs, tmp_path, capsys):
     assert main(["replay", str(inputs / "rec-valid.npz"), "--out", str(tmp_path / "r.png")]) == 0
     assert (tmp_path / "r.png").stat().st_size > 0
     capsys.readouterr()
+
+
+KILLED_WRITER = """
+import os, sys, time
+from semnav.cliutil import atomic_path
+from semnav.io.artifacts import staged_folder
+with atomic_path(sys.argv[1]) as tmp, staged_folder(sys.argv[2]) as folder:
+    tmp.write_text("half")
+    (folder / "manifest.json").write_text("{}")
+    print("writing", flush=True)
+    time.sleep(60)
+"""
+
+
+def test_no_temp_file_survives_a_kill(tmp_path):
+    """A writer killed with SIGKILL leaves its hidden temp file and staging folder; the next
+    write of the same output removes them (their writer's pid is gone), never a live one's."""
+    import signal
+
+    out, model = tmp_path / "table.json", tmp_path / "model"
+    proc = subprocess.Popen([sys.executable, "-c", KILLED_WRITER, str(out), str(model)], stdout=subprocess.PIPE,
+                            text=True)
+    assert proc.stdout.readline().strip() == "writing"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(timeout=30)
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert len(left) == 2 and all(name.startswith((".table.json.", ".model.")) for name in left), left
+    mine = tmp_path / f".table.json.{os.getpid()}.live.json"  # a live writer's file stays
+    mine.write_text("in progress")
+    from semnav.cliutil import atomic_path
+    from semnav.io.artifacts import staged_folder
+
+    with atomic_path(out) as tmp:
+        tmp.write_text("{}")
+    with staged_folder(model) as folder:
+        (folder / "manifest.json").write_text("{}")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([mine.name, "model", "table.json"])

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import glob
 import math
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -81,12 +83,50 @@ def check_writable(path: str | Path) -> Path:
     return path
 
 
+def temp_prefix(path: Path) -> str:
+    """`.NAME.PID.`: the hidden temporary files and folders beside `path` carry the writer's
+    process id, so that a later write can tell a dead writer's leftovers from a live one's."""
+    return f".{path.name}.{os.getpid()}."
+
+
+def remove_stale_temps(path: Path) -> list[Path]:
+    """Remove the temporaries beside `path` left by writers that no longer run (killed with
+    SIGKILL, or the machine lost power: issue 17, no temp file survives a kill). A live
+    writer's files, and anything not named as `temp_prefix` names them, are left alone."""
+    removed = []
+    head = f".{path.name}."
+    for stale in path.parent.glob(glob.escape(head) + "*"):
+        pid = stale.name[len(head):].split(".", 1)[0]
+        if not pid.isdigit() or _alive(int(pid)):
+            continue
+        with contextlib.suppress(OSError):
+            if stale.is_dir() and not stale.is_symlink():
+                shutil.rmtree(stale)
+            else:
+                stale.unlink()
+            removed.append(stale)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True  # another user's process, or not a pid we can ask about: keep its files
+    return True
+
+
 @contextlib.contextmanager
 def atomic_path(path: str | Path, suffix: str | None = None):
     """Yield a temporary path beside `path`; on success it replaces `path`, on failure it
     is removed, so no half-written output is ever left behind."""
     path = check_writable(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=suffix or path.suffix)
+    remove_stale_temps(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=temp_prefix(path), suffix=suffix or path.suffix)
     os.close(fd)
     try:
         yield Path(tmp)

@@ -182,8 +182,11 @@ class staged_folder:
         self.target = Path(target)
 
     def __enter__(self) -> Path:
+        from semnav.cliutil import remove_stale_temps, temp_prefix
+
         self.target.parent.mkdir(parents=True, exist_ok=True)
-        self.tmp = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=f".{self.target.name}."))
+        remove_stale_temps(self.target)  # folders a killed writer left behind
+        self.tmp = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=temp_prefix(self.target)))
         return self.tmp
 
     def __exit__(self, exc_type, exc, tb) -> None:
