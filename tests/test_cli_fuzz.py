@@ -324,6 +324,8 @@ ARGUMENT_CASES = {
     "ingest-kitti-no-scans": ["ingest", "kitti", "{inputs}/ros2-no-metadata", "--out", "{out}.npz",
                               "--min-height", "-1", "--max-height", "1"],
     "transfer-trials-huge": ["reproduce", "transfer", "--out", "{out}", "--trials", BIG],
+    "transfer-no-tables": ["reproduce", "transfer", "--out", "{out}", "--tables", ","],
+    "transfer-unknown-method": ["reproduce", "transfer", "--out", "{out}", "--methods", "teleport"],
     "transfer-workers-zero": ["reproduce", "transfer", "--out", "{out}", "--workers", "0"],
     "sim3d-figure-seed-negative": ["sim3d", "figure", "--seed", "-1", "--out", "{out}.png"],
     "sim3d-figure-out-folder-missing": ["sim3d", "figure", "--out", "{out}/deeper/f.png"],

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from semnav.cliutil import int_in, seed_int
+from semnav.errors import ConfigError
 
 MAX_TRIALS = 1000  # missions per cell: the paper's 10 take about an hour here
 MAX_WORKERS = 64
@@ -44,6 +45,8 @@ def run_transfer_command(args) -> int:
         method_factory(m)  # unknown names fail here, before any work
     cfg = replace(Sim3DConfig(), lidar=LidarConfig.preset(args.lidar))
     tables = [t.strip() for t in args.tables.split(",") if t.strip()]
+    if not methods or not tables:
+        raise ConfigError("--methods and --tables must each name at least one entry")
     run_transfer(methods, tables, args.trials, args.seed, args.workers, Path(args.out), cfg,
                  progress=sys.stderr.isatty())
     for t in tables:
