@@ -90,6 +90,7 @@ class NavigatorConfig:
     #                        while the robot travels within this of the step's bearing (None: off)
     heading_gated: tuple[str, ...] = ("approach_bridge", "enter_intersection", "in_intersection")
     heading_time: float = 1.0  # s, time constant of the travel-direction average
+    max_accel: float = 2.0  # m/s^2 per axis: every command is clipped to this (the robot's limit)
     safety: SafetyConfig | None = SafetyConfig()  # LiDAR braking filter on the policy's command (None: off)
     open_range: float = 12.0  # m; on steered steps, a beam at least this long sees an open way
     steer: bool = True  # on steered steps, hand the policy the open way nearest the bearing
@@ -205,38 +206,83 @@ class SemanticNavigator:
 
     # --- the robot-facing seam -----------------------------------------------------------
     def step(self, scan: np.ndarray, yaw: float, velocity: np.ndarray) -> tuple[np.ndarray, NavigatorState]:
-        """One control step: the world-frame acceleration (2,) and the navigator's state."""
-        scan = np.asarray(scan, dtype=np.float64)
-        pred = self.classifier.predict(scan)
-        accel = self._accelerations([self], scan[None], np.asarray(velocity, dtype=np.float64).reshape(1, 2),
-                                    np.array([yaw], dtype=np.float64), [pred.label], [pred.confidence])
-        return accel[0], self._state
+        """One control step: the world-frame acceleration (2,) and the navigator's state.
+        The command is finite and within `max_accel` for any input: a scan of the wrong
+        length, or a non-finite yaw or velocity, is a fault (status failed, with the
+        reason) and the command brakes, or is zero when the velocity itself is unknown."""
+        return self._batch([self], [scan], [velocity], [yaw])[0], self._state
 
     @staticmethod
     def act_batch(navigators: list["SemanticNavigator"], observations: list[Observation]) -> np.ndarray:
         """`act` for many navigators at once: one classifier call for all scans and one
         policy call per landmark, so a batch of missions costs little more than one."""
-        scans = np.stack([o.scan for o in observations]).astype(np.float64)
-        velocity = np.stack([o.velocity for o in observations]).astype(np.float64).reshape(-1, 2)
-        yaw = np.array([o.yaw for o in observations], dtype=np.float64)
-        by_classifier: dict[int, list[int]] = {}
+        return SemanticNavigator._batch(navigators, [o.scan for o in observations],
+                                        [o.velocity for o in observations], [o.yaw for o in observations])
+
+    @staticmethod
+    def _batch(navigators, scans, velocities, yaws) -> np.ndarray:
+        """Each scan through its navigator's scan contract once (the same ranges go to the
+        classifier, the cursor, the policy and the safety filter); faults set aside; then
+        one classifier call per classifier and the commands."""
+        n = len(navigators)
+        ranges = np.zeros((n, navigators[0].spec.n_beams)) if n else np.zeros((0, 36))
+        velocity, yaw = np.zeros((n, 2)), np.zeros(n)
+        fault = [""] * n
         for k, nav in enumerate(navigators):
-            by_classifier.setdefault(id(nav.classifier), []).append(k)
-        labels = [None] * len(navigators)
-        confidence = [0.0] * len(navigators)
+            v = np.asarray(velocities[k], dtype=np.float64).reshape(-1)
+            try:
+                ranges[k] = nav.spec.contract(scans[k])[0]
+            except ValueError:
+                fault[k] = f"scan has shape {np.shape(scans[k])}; expected ({nav.spec.n_beams},)"
+            if v.shape != (2,) or not np.isfinite(v).all():
+                fault[k] = "odometry fault: the velocity is not two finite numbers"
+            elif not np.isfinite(yaw_k := float(np.asarray(yaws[k], dtype=np.float64).reshape(-1)[0])):
+                fault[k] = "odometry fault: the yaw is not finite"
+            else:
+                velocity[k], yaw[k] = v, yaw_k
+        healthy = [k for k in range(n) if not fault[k]]
+        accel = np.zeros((n, 2))
+        by_classifier: dict[int, list[int]] = {}
+        for k in healthy:
+            by_classifier.setdefault(id(navigators[k].classifier), []).append(k)
+        labels, confidence = {}, {}
         for members in by_classifier.values():
-            pred = navigators[members[0]].classifier.predict(scans[members])
+            scans_in = ranges[members[0]] if len(members) == 1 else ranges[members]
+            pred = navigators[members[0]].classifier.predict(scans_in)
+            label, conf = np.atleast_1d(pred.label), np.atleast_1d(pred.confidence)
             for j, k in enumerate(members):
-                labels[k], confidence[k] = str(pred.label[j]), float(pred.confidence[j])
-        return SemanticNavigator._accelerations(navigators, scans, velocity, yaw, labels, confidence)
+                labels[k], confidence[k] = str(label[j]), float(conf[j])
+        if healthy:
+            accel[healthy] = SemanticNavigator._accelerations(
+                [navigators[k] for k in healthy], ranges[healthy], velocity[healthy], yaw[healthy],
+                [labels[k] for k in healthy], [confidence[k] for k in healthy])
+        for k in range(n):
+            nav = navigators[k]
+            if fault[k]:
+                nav._fail(fault[k])
+                accel[k] = -nav.config.stop_gain * velocity[k]
+            limit = nav.config.max_accel
+            accel[k] = np.clip(np.nan_to_num(accel[k], nan=0.0, posinf=limit, neginf=-limit), -limit, limit)
+        return accel
+
+    def _fail(self, reason: str) -> None:
+        """Stop for a fault the navigator cannot act through (bad odometry or scan)."""
+        if self.plan is None:
+            raise RuntimeError("call reset(plan) before step()")
+        if self._status is Status.RUNNING:
+            self._status, self._reason = Status.FAILED, reason
+        step = self.plan.steps[min(self._subgoal, len(self.plan.steps) - 1)]
+        self._state = NavigatorState(self._known, UNKNOWN, 0.0, min(self._subgoal, len(self.plan.steps) - 1),
+                                     step.start, step.goal, float(step.bearing), "", self._status, self._reason)
 
     @staticmethod
     def _accelerations(navigators, scans, velocity, yaw, labels, confidence) -> np.ndarray:
+        """Commands from contracted `scans` (N, n_beams) and finite velocity and yaw."""
         accel = np.zeros((len(navigators), 2))
         asks: dict[int, tuple[object, list[int], list[tuple[int, int, int, float]]]] = {}
         filtered: dict[tuple[int, int], list[int]] = {}  # driven robots by (safety config, scan layout)
         for k, nav in enumerate(navigators):
-            request = nav._advance(labels[k], confidence[k], velocity[k], nav.spec.sanitize(scans[k]), yaw[k])
+            request = nav._advance(labels[k], confidence[k], velocity[k], scans[k], yaw[k])
             if request is None:
                 accel[k] = -nav.config.stop_gain * velocity[k]
                 continue
@@ -249,6 +295,7 @@ class SemanticNavigator:
         for policy, members, requests in asks.values():
             cur, start, goal, bearing = (np.array(col) for col in zip(*requests))
             accel[members] = policy.act(scans[members], velocity[members], yaw[members], cur, start, goal, bearing)
+        accel = np.nan_to_num(accel, nan=0.0, posinf=0.0, neginf=0.0)  # a broken model asks for nothing
         for k, nav in enumerate(navigators):
             if nav.config.facade_guard and nav._status is Status.RUNNING and nav._wall_tangent is not None:
                 way = np.array([np.cos(nav._wall_tangent), np.sin(nav._wall_tangent)])

@@ -47,6 +47,34 @@ class ScanSpec:
         out = np.where(np.isneginf(out), 0.0, out)
         return np.clip(out, 0.0, self.range_max)
 
+    def contract(self, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The scan contract every consumer of one step shares: (ranges, valid), both
+        shaped like `ranges` (..., n_beams). REP-117: +inf is nothing within range (valid,
+        range_max); NaN, -inf (no reading), negative and beyond-range values are invalid.
+        An invalid beam reads the nearer of its nearest valid neighbours on either side
+        (never free space it did not see); a scan with no valid beam reads 0 everywhere, so
+        a safety filter stops the robot. Raises ValueError on a wrong beam count."""
+        raw = np.asarray(ranges, dtype=np.float64)
+        if raw.ndim == 0 or raw.shape[-1] != self.n_beams:
+            raise ValueError(f"scan has shape {raw.shape}; expected (..., {self.n_beams}) for {self}")
+        with np.errstate(invalid="ignore"):
+            valid = np.isposinf(raw) | (np.isfinite(raw) & (raw >= 0.0) & (raw <= self.range_max))
+        out = np.where(valid, np.minimum(raw, self.range_max), np.inf).reshape(-1, self.n_beams)
+        flat_valid = valid.reshape(-1, self.n_beams)
+        n = self.n_beams
+        index = np.arange(3 * n)
+        for row, ok in zip(out, flat_valid):
+            if ok.all():
+                continue
+            if not ok.any():
+                row[:] = 0.0
+                continue
+            tiled_ok, tiled = np.tile(ok, 3), np.tile(row, 3)
+            before = np.maximum.accumulate(np.where(tiled_ok, index, -1))[n:2 * n]
+            after = np.minimum.accumulate(np.where(tiled_ok, index, 3 * n)[::-1])[::-1][n:2 * n]
+            row[~ok] = np.minimum(tiled[before], tiled[after])[~ok]
+        return out.reshape(raw.shape), valid
+
     def to_dict(self) -> dict:
         return asdict(self)
 
