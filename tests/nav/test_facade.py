@@ -130,3 +130,39 @@ def test_the_facade_beyond_the_corner_is_recognised(yaw, ahead):
     nav._subgoal = 2
     nav.step(scan, yaw + np.pi, np.array([0.0, 0.0]))
     assert nav._subgoal == 3
+
+
+def test_the_first_facade_is_remembered_in_the_plan_sense():
+    """Anticlockwise, wall on the right: the way along it is straight back (yaw + pi)."""
+    nav, _ = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1)
+    nav._subgoal = 2
+    nav.step(_wall_on_the_right(2.0), np.pi, np.array([0.0, 0.0]))  # facing west: the way is east
+    assert nav._subgoal == 3 and np.cos(nav._c.facade_ref) == pytest.approx(1.0)
+    nav, _ = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1)
+    nav._subgoal = 2
+    nav.step(_wall_on_the_right(2.0), -np.pi / 2, np.array([0.0, 0.0]))  # already on the east facade
+    assert nav._subgoal == 5 and np.cos(nav._c.facade_ref) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize("label, subgoal", [("around_building", 4), ("along_building", 5)])
+def test_a_quarter_turn_round_puts_the_corner_behind(label, subgoal):
+    """The first facade ran east; the wall beside the robot now runs north (a quarter turn
+    anticlockwise): the plan's corner is behind whatever the label says, and once the
+    classifier reads along_building the final facade is reached."""
+    nav, _ = _navigator(ANTICLOCKWISE, label, min_dwell=10.0)
+    nav._subgoal, nav._c.facade_ref = 3, 0.0
+    nav.step(_wall_on_the_right(2.0), -np.pi / 2, np.array([0.0, -1.0]))
+    nav.step(_wall_on_the_right(2.0), -np.pi / 2, np.array([0.0, -1.0]))
+    assert nav._subgoal == subgoal
+
+
+def test_rounding_another_corner_stops_the_robot():
+    nav, _ = _navigator(ANTICLOCKWISE, "around_building", policy_accel=(2.0, 0.0))
+    nav._subgoal, nav._c.facade_ref = 4, 0.0
+    accel, _ = nav.step(_wall_on_the_right(2.0), 0.0, np.array([1.0, 0.0]))  # the wall runs west: half a turn
+    assert nav._c.settled and nav._subgoal == 5
+    np.testing.assert_allclose(accel, [-nav.config.stop_gain, 0.0])
+    nav, _ = _navigator(ANTICLOCKWISE, "around_building", policy_accel=(2.0, 0.0), max_rounding=None)
+    nav._subgoal, nav._c.facade_ref = 4, 0.0
+    nav.step(_wall_on_the_right(2.0), 0.0, np.array([1.0, 0.0]))
+    assert not nav._c.settled and nav._subgoal == 4

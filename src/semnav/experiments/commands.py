@@ -9,7 +9,7 @@ from pathlib import Path
 
 from semnav.cliutil import non_negative_int, positive_int
 
-TABLE_COMMANDS = ("table1", "table2", "table3")
+TABLE_COMMANDS = ("table1", "table2", "table3", "heldout")
 
 
 def register(sub) -> None:
@@ -23,6 +23,8 @@ def register(sub) -> None:
         "table1": "Table I: twelve map distortions in suburban, short and long plans, both methods",
         "table2": "Table II: suburban, urban and rural with 30 deg perspective skew",
         "table3": "Table III: original, static and dynamic clutter with 30 deg perspective skew",
+        "heldout": "the held-out towns and mission seeds no rule was tuned on (reproduce.HELDOUT_*), four "
+                   "distortions, both methods; --seed is ignored (the held-out mission seeds are fixed)",
         "confusion": "Fig. 5: the perception model's confusion matrices on held-out towns",
         "figures": "Fig. 1-style trajectories and a Fig. 8-style trajectory coloured by recognised behaviour",
         "all": "everything above",

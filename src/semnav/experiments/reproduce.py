@@ -33,6 +33,15 @@ CLUTTER_BOXES = 120  # static clutter boxes added to the town for Table III
 DYNAMIC_AGENTS = 30  # moving agents on the roads for Table III's dynamic column
 EVAL_TOWN_SEED = 0  # the towns' seed for every table (suburban seed 0 is the training town)
 
+# Where navigator rules are tuned, and where they are judged (issues 19 and 20). A rule is
+# measured on VALIDATION (town, town seed, mission seed) and kept only if it also helps on
+# the held-out sets, on which no rule or model was tuned; the tables' own missions (town
+# seed 0, mission seed 0) are reported, never traced to add a rule.
+VALIDATION = (("suburban", 0, 1), ("urban", 8, 1))
+HELDOUT_TOWNS = (("suburban", 5), ("suburban", 9), ("urban", 3), ("rural", 3), ("varied", 40), ("varied", 77))
+HELDOUT_MISSION_SEEDS = (7, 123)
+HELDOUT_DISTORTIONS = ("none", "rotation:30", "translation:7", "skew:30")
+
 
 @dataclass(frozen=True)
 class ReproduceConfig:
@@ -52,11 +61,12 @@ def table_trials(table: str, cfg: ReproduceConfig) -> list[Trial]:
 
     trials = []
 
-    def add(condition: str, town: str, distortion: str, clutter: str) -> None:
+    def add(condition: str, town: str, distortion: str, clutter: str, seed: int | None = None) -> None:
         for plan in PLANS:
             for method in cfg.methods:
                 for i in range(cfg.trials):
-                    trials.append(Trial(table, condition, plan, method, i, cfg.seed, town, distortion, clutter))
+                    trials.append(Trial(table, condition, plan, method, i, cfg.seed if seed is None else seed, town,
+                                        distortion, clutter))
 
     if table == "table1":
         for d in TABLE1_CONDITIONS:
@@ -67,6 +77,11 @@ def table_trials(table: str, cfg: ReproduceConfig) -> list[Trial]:
     elif table == "table3":
         for clutter in ("original", "static", "dynamic"):
             add(clutter, "suburban", SKEW30, clutter)
+    elif table == "heldout":
+        for town, town_seed in HELDOUT_TOWNS:
+            for mission_seed in HELDOUT_MISSION_SEEDS:
+                for d in HELDOUT_DISTORTIONS:
+                    add(f"{town}:{town_seed} m{mission_seed} {d}", f"{town}:{town_seed}", d, "original", mission_seed)
     else:
         raise ValueError(f"unknown table {table!r}")
     return trials
@@ -76,12 +91,14 @@ def table_trials(table: str, cfg: ReproduceConfig) -> list[Trial]:
 
 @lru_cache(maxsize=8)
 def _scene(town: str, clutter: str):
-    """(true world, overhead map of the clean world, dynamic agents or None)."""
+    """(true world, overhead map of the clean world, dynamic agents or None). `town` is a
+    town name (at EVAL_TOWN_SEED) or "name:seed"."""
     from semnav.maps.overhead import OverheadMap
     from semnav.world.clutter import make_dynamic_agents, with_static_clutter
     from semnav.world.towns import make_town
 
-    clean = make_town(town, EVAL_TOWN_SEED)
+    name, _, seed = town.partition(":")
+    clean = make_town(name, int(seed) if seed else EVAL_TOWN_SEED)
     omap = OverheadMap.from_world(clean)
     world, dynamic = clean, None
     if clutter in ("static", "dynamic"):
@@ -172,6 +189,8 @@ def aggregate(table: str, trials: list[Trial], results: dict[str, dict]) -> list
 
 
 def _paper_number(table: str, cond: str, plan: str, method: str) -> float | None:
+    if table == "heldout":
+        return None
     if table == "table1":
         ours_s, base_s, ours_l, base_l = paper.TABLE1[cond]
         return {("semantic", "short"): ours_s, ("baseline", "short"): base_s,

@@ -23,6 +23,16 @@ acceleration and its state:
    the bearing handed over is the open way ahead nearest the plan's bearing (`steer`):
    centroid bearings can point across a road that bends on its way to the next landmark,
    and a rotated map's bearing between two of a core's arms;
+   Round a building the plan names a facade, not a label: the sense in which its
+   bearings turn round the corner (`rounding_senses`: clockwise or not) survives every
+   map distortion, so on building steps the policy is handed the way along the wall
+   beside the robot in that sense (`facade_sense`), and a robot travelling along it the
+   other way is turned round (`facade_guard`; the learned policy follows its momentum
+   more than its bearing). The way along the wall also says which facade it is on: the
+   first one read whose way matches the bearing beyond the corner is that facade (the
+   robot met the building at the corner, `facade_identify`); a quarter turn round from
+   the first facade puts the plan's corner behind, whatever the labels flicker, and more
+   than `max_rounding` means a corner the plan does not name: the robot stops;
 4. once the plan's final behaviour is confirmed, it drives on for up to `settle_time`
    (`settle_time_open` into road or open space, whose edges the classifier names a few
    metres early) unless it sees the next region already or, along a final facade, the
@@ -77,6 +87,8 @@ class NavigatorConfig:
     #                        approach until near its end)
     beyond_time: float | None = 6.0  # s of reading a region beyond the final one, on the final step,
     #                        that end the plan: the final region was passed unnamed (None: never)
+    facade_min_ahead: float = 3.0  # m of wall still ahead for the facade-middle stop: closer to its end
+    #                        is the end of a facade the cursor reached early, not a middle to stop at
     facade_middle: bool = True  # along a final facade, settling also ends level with the middle of
     #                        the wall the scan shows beside the robot (short facades end in a corner)
     stop_gain: float = 2.0  # 1/s, braking a = -stop_gain * v once settled in the final behaviour
@@ -109,6 +121,9 @@ class NavigatorConfig:
     facade_guard: bool = True  # ... and a robot travelling along that wall against the sense is turned
     #                        round (accelerated at turn_accel along the wall) whatever the policy asks
     turn_accel: float = 2.0  # m/s^2
+    max_rounding: float | None = np.deg2rad(135.0)  # rad round a final building past its first facade
+    #                        (one corner: a quarter turn) beyond which the robot stops (None: no rounding rules)
+    rounded_corner: float = np.deg2rad(60.0)  # rad round past the first facade that put the plan's corner behind
     facade_identify: bool = True  # a facade reached before the plan's corner whose way along matches the
     #                        bearing beyond that corner is the facade beyond it (the robot met the
     #                        building at that corner)
@@ -142,6 +157,7 @@ class _Counters:
     travel: np.ndarray = field(default_factory=lambda: np.zeros(2))  # m/s, averaged velocity
     lost_since: float | None = None
     arms: int = 0  # most open directions seen while reading in_intersection during a crossing
+    facade_ref: float | None = None  # rad, the way along the plan's first facade of this building, in its sense
     history: list[tuple[float, str, int]] = field(default_factory=list)  # (t, smoothed, subgoal) on changes
 
 
@@ -338,7 +354,9 @@ class SemanticNavigator:
                     and self._heading_agrees(steps[reached]) and not self._back_too_soon(current):
                 back = self._bend_undone(reached)
                 self._subgoal = reached + 1 if back is None else back
-                self._subgoal += self._facade_ahead(reached, ranges, yaw)
+                ahead = self._facade_ahead(reached, ranges, yaw)
+                self._subgoal += ahead
+                self._note_first_facade(reached, ahead, ranges, yaw)
                 if self._subgoal >= len(steps) and cfg.settle_credit:
                     self._c.settled_before = min(self._time_beyond_before_final(), self._t - self._c.advanced_at)
                 self._c.advanced_at = self._t
@@ -359,12 +377,20 @@ class SemanticNavigator:
         # previous behaviour or its landmark (an approach_bridge read in a bridge's exit
         # road), or one that cannot follow it (an exit_intersection read there) does not.
         final = steps[-1]
+        rounded = self._rounding(ranges, yaw)
+        if rounded is not None and self._status is Status.RUNNING:
+            if rounded > cfg.max_rounding:
+                self._subgoal, self._c.settled = len(steps), True
+            elif rounded >= cfg.rounded_corner and self._subgoal < len(steps) - 1:
+                self._subgoal, self._c.advanced_at = len(steps) - 1, self._t  # the plan's corner is behind
+            elif rounded >= cfg.rounded_corner and self._subgoal == len(steps) - 1 and current == "along_building":
+                self._subgoal, self._c.advanced_at = len(steps), self._t  # along the facade beyond it
         settle_time = self._settle_time()
         settled_for = self._t - self._c.advanced_at + self._c.settled_before
         settling = (self._subgoal >= len(steps) and settled_for < settle_time
                     and self._c.beyond < cfg.settle_exit_steps and not self._c.settled
                     and not (cfg.facade_middle and final.goal == "along_building"
-                             and past_facade_middle(ranges, self.spec)))
+                             and past_facade_middle(ranges, self.spec, min_ahead=cfg.facade_min_ahead)))
         self._c.settled |= self._subgoal >= len(steps) and not settling
         if self._subgoal >= len(steps) and not settling:
             if speed < cfg.done_speed and self._status is Status.RUNNING:
@@ -482,6 +508,40 @@ class SemanticNavigator:
             return 0
         way = yaw + self.spec.angles[wall[0]] - sense * np.pi / 2
         return 2 if abs(_wrap(way - beyond.bearing)) < abs(_wrap(way - to_corner.bearing)) else 0
+
+    def _way_along_wall(self, ranges: np.ndarray, yaw: float, sense: int) -> float | None:
+        """rad, world frame: the way along the wall nearest the robot in `sense`, or None."""
+        wall = nearest_wall(ranges, self.spec, self.config.facade_range)
+        return None if wall is None else float(yaw + self.spec.angles[wall[0]] - sense * np.pi / 2)
+
+    def _note_first_facade(self, reached: int, ahead: int, ranges: np.ndarray, yaw: float) -> None:
+        """On first confirming a facade of a building the plan rounds, remember the way
+        along the plan's first facade (a quarter turn back when the robot is already on the
+        one beyond the corner); forget it on leaving the building's steps."""
+        sense = self._senses[min(self._subgoal, len(self._senses) - 1)]
+        if not sense or self._subgoal >= len(self._senses) and not self._senses[-1]:
+            self._c.facade_ref = None
+            return
+        if self._c.facade_ref is None and self.plan.steps[reached].goal == "along_building":
+            way = self._way_along_wall(ranges, yaw, sense)
+            if way is not None:
+                self._c.facade_ref = way - sense * (np.pi / 2) * (ahead == 2)
+
+    def _rounding(self, ranges: np.ndarray, yaw: float) -> float | None:
+        """rad the robot has been carried round a building the plan ends at, past the plan's
+        first facade (in the plan's sense; one corner is a quarter turn), read from the way
+        along the wall beside it; None when the plan does not end on a rounded facade, the
+        first facade is not known yet, no wall is near or the robot has settled. Along the
+        final facade it reads a quarter turn: the final step is done (whatever the labels
+        flicker at the corner); past `max_rounding` the robot is rounding a corner the plan
+        does not name, and stops on the facade it is on."""
+        cfg, steps = self.config, self.plan.steps
+        sense = self._senses[-1]
+        if cfg.max_rounding is None or not sense or steps[-1].goal != "along_building" \
+                or self._c.facade_ref is None or self._c.settled:
+            return None
+        way = self._way_along_wall(ranges, yaw, sense)
+        return None if way is None else float(_wrap(way - self._c.facade_ref)) * sense
 
     def _heading_agrees(self, step) -> bool:
         """False when `step` enters a gated behaviour while the robot travels away from its
