@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+import threading
+import time
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass
@@ -53,6 +55,24 @@ def _write_atomic(path: Path, record: dict) -> None:
     os.replace(tmp, path)
 
 
+def _exit_with_parent(parent: int) -> None:
+    """Pool worker initializer: exit as soon as the sweep's own process is gone. A kill -9
+    of `semnav reproduce` closes the workers' pipe without a word; without this they stay
+    blocked on it, holding their memory."""
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="exit-with-parent", daemon=True).start()
+
+
+def _remove_stale_temporaries(results_dir: Path) -> None:
+    """A sweep owns its results folder: half-written records of a killed run go."""
+    for leftover in results_dir.glob(".*.json.*"):
+        leftover.unlink(missing_ok=True)
+
+
 def load_results(results_dir: Path, trials: Iterable[Trial]) -> dict[str, dict]:
     out = {}
     for t in trials:
@@ -83,6 +103,7 @@ def run_sweep(trials: list[Trial], run_batch: BatchRunner, results_dir: str | Pa
     `ray_address`."""
     results_dir = Path(results_dir)
     results_dir.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(results_dir)
     done = load_results(results_dir, trials)
     todo = [t for t in trials if t.key not in done]
     chunks = chunk_trials(todo, chunk)
@@ -103,7 +124,8 @@ def run_sweep(trials: list[Trial], run_batch: BatchRunner, results_dir: str | Pa
             for batch in chunks:
                 record(batch, run_batch(batch))
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            with ProcessPoolExecutor(max_workers=workers, initializer=_exit_with_parent,
+                                     initargs=(os.getpid(),)) as pool:
                 futures = {pool.submit(run_batch, batch): batch for batch in chunks}
                 for fut in as_completed(futures):
                     record(futures[fut], fut.result())
