@@ -45,8 +45,8 @@ def run(args) -> int:
     results = run_methods(world, omap, mission, args.distortion, seed=DEMO_SEED)
     for r in results:
         outcome = "SUCCESS" if r.success else f"FAILED ({r.reason}: {r.detail})"
-        print(f"  {r.method:9s} {outcome} after {r.duration:.1f} s; true behaviours passed: "
-              f"{r.passed}/{len(mission.plan.behaviours)}")
+        print(f"  {r.method:9s} {outcome} after {r.duration:.1f} s; route regions visited in order: "
+              f"{r.visited}/{len(mission.route)}")
     path = out / "demo_bridge.png"
     save_mission_figure(world, results, path)
     print(f"wrote {path} in {time.perf_counter() - t0:.0f} s")

@@ -139,7 +139,7 @@ def run_missions_cmd(args) -> int:
     from semnav.maps.missions import sample_missions
     from semnav.maps.overhead import OverheadMap
     from semnav.nav.method import method_factory
-    from semnav.nav.mission import reason_counts, run_missions, success_rate
+    from semnav.nav.mission import label_success_rate, reason_counts, run_missions, success_rate
     from semnav.world.towns import make_town
 
     prefix = Path(args.out)
@@ -162,7 +162,8 @@ def run_missions_cmd(args) -> int:
                                progress=sys.stderr.isatty())
             tasks = sorted({r.mission.task for r in res})
             row[k] = {"success": success_rate(res), "n": len(res), "reasons": reason_counts(res),
-                      "by_task": {t: success_rate([r for r in res if r.mission.task == t]) for t in tasks}}
+                      "by_task": {t: success_rate([r for r in res if r.mission.task == t]) for t in tasks},
+                      "label_success": label_success_rate(res)}
         rows.append(row)
         print(f"{row['distortion']:>16s}  " + "  ".join(f"{k} {row[k]['success']:.2f}" for k in kinds), flush=True)
     elapsed, cpu = time.time() - t0, time.process_time() - cpu0
@@ -173,7 +174,8 @@ def run_missions_cmd(args) -> int:
     md = [f"# {args.method}: mission success rate, {args.town} (seed {args.seed})", "",
           f"{args.trials} seeded missions per cell (mission seed {args.mission_seed}); produced by `{command}` "
           f"in {elapsed:.0f} s wall, {cpu:.0f} s CPU (one process) on {meta['machine']}. Short missions cycle "
-          "bridge, building and intersection tasks; success per task is in the JSON.", "",
+          "bridge, building and intersection tasks. Success is judged by place (the route's regions in order, "
+          "stopped in the final one); success per task and the behaviour-label measure are in the JSON.", "",
           "| distortion | " + " | ".join(f"{k} plan" for k in kinds) + " | failures |",
           "|---" * (len(kinds) + 2) + "|"]
     for row in rows:
