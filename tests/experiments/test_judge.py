@@ -153,3 +153,15 @@ def test_the_tolerances_are_the_stated_ones():
     xy = _path((0, -12), (0, -1), (7, 0), (0, 1), (0, 25))  # 2 m into the east arm
     assert _judge_crossing(xy)[0].success
     assert _judge_crossing(xy, JudgeConfig(excursion_depth=1.5))[0].reason == "off_route"
+
+
+def test_a_later_region_entered_early_then_the_route_in_order_succeeds():
+    """Met at the corner: into the corner and a metre onto the east facade, back round the
+    corner along the south facade, then round again to the east facade. The route is a
+    subsequence of what it entered: it went along the south facade, round the corner and
+    along the east one, and stopped there."""
+    v, ids = _judge_building(_path((11.5, -23), (11.5, -8.5), (11.5, -1.5), (11.5, 1.0), (11.5, -1.5), (5, -1.5),
+                                   (11.5, -1.5), (11.5, 5)))
+    assert v.success, v
+    early = _path((11.5, -23), (11.5, -8.5), (11.5, -1.5), (11.5, 5))  # straight to the east facade
+    assert _judge_building(early)[0].reason == "skipped_region"

@@ -120,12 +120,18 @@ def test_the_facade_beyond_the_corner_is_recognised(yaw, ahead):
     corner and the next (east) runs north away from it. A robot that reads
     along_building for the first time with a wall on its right (so the way in the sense
     is back, along -x in the body frame) heading west is on the south facade; heading
-    south, the wall runs north: it is on the east facade, two plan steps on."""
-    nav, _ = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1)
-    nav._subgoal = 2  # past -> along
+    south, the wall runs north: it is on the east facade, two plan steps on. There it
+    first goes back to the south facade (the cursor waits, the sense is reversed), and
+    with backtracking off it goes on from the east facade."""
     scan = _wall_on_the_right(2.0)
+    nav, _ = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1, backtrack_time=None)
+    nav._subgoal = 2  # past -> along
     nav.step(scan, yaw + np.pi, np.array([0.0, 0.0]))
     assert nav._subgoal == 3 + ahead
+    nav, policy = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1)
+    nav._subgoal = 2
+    nav.step(scan, yaw + np.pi, np.array([0.0, 0.0]))
+    assert nav._subgoal == (2 if ahead else 3) and (nav._c.back_since is not None) == bool(ahead)
     nav, _ = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1, facade_identify=False)
     nav._subgoal = 2
     nav.step(scan, yaw + np.pi, np.array([0.0, 0.0]))
@@ -138,7 +144,7 @@ def test_the_first_facade_is_remembered_in_the_plan_sense():
     nav._subgoal = 2
     nav.step(_wall_on_the_right(2.0), np.pi, np.array([0.0, 0.0]))  # facing west: the way is east
     assert nav._subgoal == 3 and np.cos(nav._c.facade_ref) == pytest.approx(1.0)
-    nav, _ = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1)
+    nav, _ = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1, backtrack_time=None)
     nav._subgoal = 2
     nav.step(_wall_on_the_right(2.0), -np.pi / 2, np.array([0.0, 0.0]))  # already on the east facade
     assert nav._subgoal == 5 and np.cos(nav._c.facade_ref) == pytest.approx(1.0)

@@ -4,8 +4,10 @@ A plan names places, not labels: this bridge's deck, this facade, this junction'
 arm. A mission succeeds when the robot, without collision or water and within its time
 limit,
 
-1. visits the route's segments of the true map in order (a segment it passes within
-   `visit_margin` of, cutting the point where three segments meet, counts as visited);
+1. visits the route's segments of the true map in order: the route is a subsequence of
+   the segments it enters (a region revisited, or a later one entered early and left
+   again, does not break it; a segment it passes within `visit_margin` of, cutting the
+   point where three segments meet, counts as visited);
 2. strays no deeper than `excursion_depth` into any segment off the route (cutting
    across the edge of a neighbouring corner or field is not a detour; driving down
    another arm is);
@@ -111,13 +113,15 @@ def label_measure(plan_behaviours: Sequence[str], behaviours: np.ndarray) -> tup
 @dataclass(frozen=True)
 class _Route:
     visited: int  # route positions reached in order (1 = still in the first segment)
-    skipped: int | None  # the first route position jumped over, if any
     deepest: float  # m, deepest excursion off the route
     deepest_segment: int  # where it was
 
 
 def _follow_route(omap: OverheadMap, route: Sequence[int], xy: np.ndarray, seg: np.ndarray,
                   cfg: JudgeConfig) -> _Route:
+    """How far along `route` the positions go in order (the route as a subsequence of the
+    segments entered: an earlier region revisited, or a later one entered early and left
+    again, does not count against it), and the deepest excursion off the route."""
     route = [int(r) for r in route]
     on_route = np.isin(seg, route)
     deepest, deepest_segment = 0.0, -1
@@ -126,22 +130,21 @@ def _follow_route(omap: OverheadMap, route: Sequence[int], xy: np.ndarray, seg: 
         depth = shapely.distance(union, shapely.points(xy[~on_route]))
         k = int(np.argmax(depth))
         deepest, deepest_segment = float(depth[k]), int(seg[~on_route][k])
-    k, skipped = 0, None
+    k, since = 0, 0  # route position reached, and the step it was reached at
     where = np.flatnonzero(on_route)
     for sid, first in zip(*_runs(seg[where])):
+        at = int(where[first])
         if k + 1 < len(route) and sid == route[k + 1]:
-            k += 1
-            continue
-        if sid in route[:k + 1]:
-            continue  # still in, or back in, a segment already visited
-        jump = route.index(sid, k + 1)
-        before = xy[:where[first] + 1]  # the way up to this jump
-        for j in range(k + 1, jump):
-            near = shapely.distance(omap.segments[route[j]].geometry, shapely.points(before)).min()
-            if near > cfg.visit_margin and skipped is None:
-                skipped = j
-        k = jump
-    return _Route(k + 1, skipped, deepest, deepest_segment)
+            k, since = k + 1, at
+        elif sid in route[k + 2:]:
+            # a later region entered straight from this one: the ones between count as
+            # visited if the way here passed within visit_margin of each (a cut corner)
+            jump = route.index(sid, k + 2)
+            way = shapely.points(xy[since:at + 1])
+            if all(shapely.distance(omap.segments[route[j]].geometry, way).min() <= cfg.visit_margin
+                   for j in range(k + 1, jump)):
+                k, since = jump, at
+    return _Route(k + 1, deepest, deepest_segment)
 
 
 def _runs(ids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -187,9 +190,9 @@ def judge(omap: OverheadMap, route: Sequence[int], plan_behaviours: Sequence[str
         if end in route:
             return verdict("stopped_short", f"stopped {where}, the plan ends in {describe(omap, goal)}")
         return verdict("wrong_region", f"ended {where}, the plan ends in {describe(omap, goal)}")
-    if way.skipped is not None:
-        return verdict("skipped_region", f"never entered {describe(omap, int(route[way.skipped]))} "
-                                         f"(region {way.skipped + 1} of {n})")
+    if way.visited < n:
+        return verdict("skipped_region", f"never entered {describe(omap, int(route[way.visited]))} in order "
+                                         f"(region {way.visited + 1} of {n})")
     if way.deepest > cfg.excursion_depth:
         return verdict("off_route", f"went {way.deepest:.1f} m into {describe(omap, way.deepest_segment)}, "
                                     "off the plan's route")

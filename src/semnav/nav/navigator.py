@@ -124,6 +124,8 @@ class NavigatorConfig:
     max_rounding: float | None = np.deg2rad(135.0)  # rad round a final building past its first facade
     #                        (one corner: a quarter turn) beyond which the robot stops (None: no rounding rules)
     rounded_corner: float = np.deg2rad(60.0)  # rad round past the first facade that put the plan's corner behind
+    backtrack_time: float | None = 15.0  # s a robot that met the building beyond the plan's first facade
+    #                        spends going back to it before it goes on from where it is (None: never back)
     facade_identify: bool = True  # a facade reached before the plan's corner whose way along matches the
     #                        bearing beyond that corner is the facade beyond it (the robot met the
     #                        building at that corner)
@@ -158,6 +160,7 @@ class _Counters:
     lost_since: float | None = None
     arms: int = 0  # most open directions seen while reading in_intersection during a crossing
     facade_ref: float | None = None  # rad, the way along the plan's first facade of this building, in its sense
+    back_since: float | None = None  # s, since when the robot goes back to the plan's first facade
     history: list[tuple[float, str, int]] = field(default_factory=list)  # (t, smoothed, subgoal) on changes
 
 
@@ -352,18 +355,11 @@ class SemanticNavigator:
                 self._c.arms = max(self._c.arms, arms)
             if reached is not None and self._c.in_goal >= cfg.confirm_steps and dwelt \
                     and self._heading_agrees(steps[reached]) and not self._back_too_soon(current):
-                back = self._bend_undone(reached)
-                self._subgoal = reached + 1 if back is None else back
                 ahead = self._facade_ahead(reached, ranges, yaw)
-                self._subgoal += ahead
-                self._note_first_facade(reached, ahead, ranges, yaw)
-                if self._subgoal >= len(steps) and cfg.settle_credit:
-                    self._c.settled_before = min(self._time_beyond_before_final(), self._t - self._c.advanced_at)
-                self._c.advanced_at = self._t
-                self._c.reaching, self._c.in_goal = None, 0
-                self._c.lost_since = None
-                if self._subgoal >= len(steps) or steps[self._subgoal].goal not in _CROSSING:
-                    self._c.arms = 0
+                if ahead and self._backtracking():
+                    self._c.reaching, self._c.in_goal = None, 0  # not the plan's first facade: go back to it
+                else:
+                    self._advance_to(reached, ahead, ranges, yaw)
             elif self._passed_final_unnamed(current):
                 self._subgoal, self._c.settled = len(steps), True
                 self._c.advanced_at = self._t
@@ -490,6 +486,32 @@ class SemanticNavigator:
         entries = [k for k in range(reached + 1) if steps[k].goal == "enter_intersection"]
         return entries[-1] if entries else None
 
+    def _advance_to(self, reached: int, ahead: int, ranges: np.ndarray, yaw: float) -> None:
+        """Move the cursor past the confirmed step `reached` (and `ahead` more)."""
+        steps, cfg = self.plan.steps, self.config
+        back = self._bend_undone(reached)
+        self._subgoal = (reached + 1 if back is None else back) + ahead
+        self._note_first_facade(reached, ahead, ranges, yaw)
+        self._c.back_since = None
+        if self._subgoal >= len(steps) and cfg.settle_credit:
+            self._c.settled_before = min(self._time_beyond_before_final(), self._t - self._c.advanced_at)
+        self._c.advanced_at = self._t
+        self._c.reaching, self._c.in_goal = None, 0
+        self._c.lost_since = None
+        if self._subgoal >= len(steps) or steps[self._subgoal].goal not in _CROSSING:
+            self._c.arms = 0
+
+    def _backtracking(self) -> bool:
+        """Whether to go back to the plan's first facade (the robot met the building at the
+        corner beyond it and reads the next facade first): round the corner the other way
+        until the first facade is read, then the guard turns the robot round. After
+        `backtrack_time` without finding it, the robot goes on from the facade it is on."""
+        cfg, c = self.config, self._c
+        if cfg.backtrack_time is None:
+            return False
+        c.back_since = self._t if c.back_since is None else c.back_since
+        return self._t - c.back_since < cfg.backtrack_time
+
     def _facade_ahead(self, reached: int, ranges: np.ndarray, yaw: float) -> int:
         """Plan steps to skip when the facade just reached (`reached` enters along_building
         before the plan's corner) is already the one beyond the corner: a robot that met
@@ -565,7 +587,7 @@ class SemanticNavigator:
         wrong one. No open beam, no travel yet, or any other step: the plan's bearing."""
         cfg, bearing = self.config, float(step.bearing)
         self._wall_tangent = None
-        sense = self._senses[min(self._subgoal, len(self._senses) - 1)]
+        sense = self._senses[min(self._subgoal, len(self._senses) - 1)] * (-1 if self._c.back_since is not None else 1)
         if cfg.facade_sense and sense and step.goal in _FACADE and step.start in _AT_BUILDING:
             return self._along_wall(ranges, yaw, bearing, sense)
         moving = float(np.linalg.norm(self._c.travel)) >= cfg.stuck_speed
