@@ -7,7 +7,9 @@ import sys
 import time
 from pathlib import Path
 
-from semnav.cliutil import non_negative_int, positive_int
+from semnav.cliutil import int_in, seed_int
+
+MAX_TRIALS = 1000  # missions per cell: 1,000 per cell of Table I is about 4 hours here
 
 TABLE_COMMANDS = ("table1", "table2", "table3", "heldout")
 
@@ -33,10 +35,11 @@ def register(sub) -> None:
         q = what.add_parser(name, help=text, description=text)
         q.add_argument("--out", default="results", help="output folder (default results/)")
         if name in TABLE_COMMANDS + ("all",):
-            q.add_argument("--trials", type=positive_int, default=50, help="missions per cell (default 50)")
-            q.add_argument("--seed", type=non_negative_int, default=0, help="mission seed (default 0)")
-            q.add_argument("--workers", type=positive_int, default=None,
-                           help=f"local worker processes (default: all cores, {os.cpu_count()})")
+            q.add_argument("--trials", type=int_in(1, MAX_TRIALS, "trials"), default=50,
+                           help=f"missions per cell, 1 to {MAX_TRIALS} (default 50)")
+            q.add_argument("--seed", type=seed_int, default=0, help="mission seed (default 0)")
+            q.add_argument("--workers", type=int_in(1, 64, "workers"), default=None,
+                           help=f"local worker processes, 1 to 64 (default: all cores, {os.cpu_count()})")
             q.add_argument("--backend", choices=("process", "ray"), default="process",
                            help="process pool (default) or Ray tasks (optional extra semnav[ray])")
             q.add_argument("--ray-address", default=None, help="Ray cluster address (default: a local Ray)")

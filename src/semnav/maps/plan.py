@@ -232,9 +232,15 @@ def save_plan(plan: Plan, path: str | Path) -> None:
 def load_plan(path: str | Path) -> Plan:
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise PlanError(f"plan file {path} does not exist") from None
+    except IsADirectoryError:
+        raise PlanError(f"plan file {path} is a folder, not a file") from None
+    except UnicodeDecodeError:
+        raise PlanError(f"plan file {path} is not UTF-8 text") from None
+    except OSError as e:
+        raise PlanError(f"plan file {path} cannot be read: {e.strerror}") from None
     try:
         data = yaml.safe_load(text) if path.suffix.lower() in (".yaml", ".yml") else json.loads(text)
     except (yaml.YAMLError, json.JSONDecodeError) as e:

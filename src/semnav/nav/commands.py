@@ -4,16 +4,24 @@ many seeded missions and distortions, e.g. the baseline's Table I)."""
 from __future__ import annotations
 
 import argparse
+import math
 
-from semnav.cliutil import check_writable, non_negative_int, positive_int
+from semnav.cliutil import MAX_EXTENT, check_writable, int_in, seed_int
+
+MAX_MISSIONS = 1000  # missions a command samples: a cell of 1,000 takes about 5 minutes here
+mission_count = int_in(1, MAX_MISSIONS, "mission_count")
+mission_index = int_in(0, MAX_MISSIONS - 1, "mission_index")
 
 
 def pose_triple(text: str) -> tuple[float, float, float]:
-    """argparse type for 'X,Y,YAW_DEG'."""
+    """argparse type for 'X,Y,YAW_DEG': finite, the position within +-MAX_EXTENT metres."""
     try:
         x, y, yaw = (float(v) for v in text.split(","))
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected X,Y,YAW_DEG, got {text!r}") from None
+    if not all(math.isfinite(v) for v in (x, y, yaw)) or max(abs(x), abs(y)) > MAX_EXTENT:
+        raise argparse.ArgumentTypeError(f"expected X,Y,YAW_DEG, finite and the position within "
+                                         f"+-{MAX_EXTENT:g} m, got {text!r}")
     return x, y, yaw
 
 
@@ -27,14 +35,15 @@ def register(sub) -> None:
                                    "world and judge it by ground truth. Draws the true and given maps, the "
                                    "trajectories, start, goal and the baseline's waypoints.")
     p.add_argument("--town", choices=TOWNS, default="suburban", help="town (default suburban)")
-    p.add_argument("--seed", type=non_negative_int, default=0, help="town seed (default 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="town seed (default 0)")
     p.add_argument("--method", action="append", choices=sorted(METHODS), default=None,
                    help="method to run (repeatable; default baseline)")
     p.add_argument("--distortion", default="none", help="none, KIND:AMOUNT or several joined by + (e.g. rotation:30)")
     p.add_argument("--kind", choices=("short", "long"), default="short", help="mission length (default short)")
     p.add_argument("--task", choices=("bridge", "building", "intersection"), help="short mission's landmark kind")
-    p.add_argument("--index", type=non_negative_int, default=0, help="which of the seeded missions (default 0)")
-    p.add_argument("--mission-seed", type=non_negative_int, default=0, help="mission sampling seed (default 0)")
+    p.add_argument("--index", type=mission_index, default=0,
+                   help=f"which of the seeded missions, 0 to {MAX_MISSIONS - 1} (default 0)")
+    p.add_argument("--mission-seed", type=seed_int, default=0, help="mission sampling seed (default 0)")
     p.add_argument("--plan", metavar="FILE.yaml", help="run this plan (from `semnav plan`) instead of a sampled one")
     p.add_argument("--start", type=pose_triple, metavar="X,Y,YAW_DEG", help="start pose for --plan")
     p.add_argument("--out", metavar="FILE.png", help="figure to write")
@@ -46,14 +55,15 @@ def register(sub) -> None:
                                    "rates and failure reasons as markdown, CSV and JSON. --distortion table1 runs "
                                    "the paper's twelve Table I conditions.")
     q.add_argument("--town", choices=TOWNS, default="suburban", help="town (default suburban)")
-    q.add_argument("--seed", type=non_negative_int, default=0, help="town seed (default 0)")
+    q.add_argument("--seed", type=seed_int, default=0, help="town seed (default 0)")
     q.add_argument("--method", choices=sorted(METHODS), default="baseline", help="method (default baseline)")
     q.add_argument("--distortion", action="append", default=None,
                    help="none, KIND:AMOUNT, a + composition, or table1 (repeatable; default none)")
     q.add_argument("--kind", action="append", choices=("short", "long"), default=None,
                    help="plan length (repeatable; default both)")
-    q.add_argument("--trials", type=positive_int, default=50, help="missions per cell (default 50)")
-    q.add_argument("--mission-seed", type=non_negative_int, default=0, help="mission sampling seed (default 0)")
+    q.add_argument("--trials", type=mission_count, default=50,
+                   help=f"missions per cell, 1 to {MAX_MISSIONS} (default 50)")
+    q.add_argument("--mission-seed", type=seed_int, default=0, help="mission sampling seed (default 0)")
     q.add_argument("--out", required=True, metavar="PREFIX", help="writes PREFIX.md, PREFIX.csv, PREFIX.json")
     q.set_defaults(func=run_missions_cmd)
 
