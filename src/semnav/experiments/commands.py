@@ -35,8 +35,9 @@ def register(sub) -> None:
         q = what.add_parser(name, help=text, description=text)
         q.add_argument("--out", default="results", help="output folder (default results/)")
         if name in TABLE_COMMANDS + ("all",):
-            q.add_argument("--trials", type=int_in(1, MAX_TRIALS, "trials"), default=50,
-                           help=f"missions per cell, 1 to {MAX_TRIALS} (default 50)")
+            trials = 25 if name == "heldout" else 50
+            q.add_argument("--trials", type=int_in(1, MAX_TRIALS, "trials"), default=trials,
+                           help=f"missions per cell, 1 to {MAX_TRIALS} (default {trials})")
             q.add_argument("--seed", type=seed_int, default=0, help="mission seed (default 0)")
             q.add_argument("--workers", type=int_in(1, 64, "workers"), default=None,
                            help=f"local worker processes, 1 to 64 (default: all cores, {os.cpu_count()})")
