@@ -239,6 +239,7 @@ def reproduce_table(table: str, cfg: ReproduceConfig, out: Path, progress: bool 
     results = run_sweep(trials, run_trial_batch, out / "trials", workers=cfg.workers, backend=cfg.backend,
                         ray_address=cfg.ray_address, chunk=cfg.chunk, progress=progress)
     rows = aggregate(table, trials, results)
-    write_table(table, rows, out, {"trials": cfg.trials, "seed": cfg.seed, "methods": list(cfg.methods)})
+    seed = list(HELDOUT_MISSION_SEEDS) if table == "heldout" else cfg.seed  # the held-out sets fix their own
+    write_table(table, rows, out, {"trials": cfg.trials, "seed": seed, "methods": list(cfg.methods)})
     return rows
 
