@@ -58,3 +58,18 @@ def test_bad_plan_files_are_refused_in_one_line(kind, message, tmp_path, capsys)
     code = main(["mission", "--plan", str(plan), "--start", "241,-30,-90"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and message in err[0], err
+
+
+def test_missions_in_a_world_file_equal_the_town_it_was_saved_from(tmp_path, capsys):
+    import json
+
+    world = tmp_path / "w.geojson"
+    assert main(["world", "--town", "urban", "--seed", "3", "--out", str(world)]) == 0
+    common = ["--kind", "short", "--trials", "4", "--method", "baseline"]
+    assert main(["missions", "--world", str(world), *common, "--out", str(tmp_path / "file")]) == 0
+    assert main(["missions", "--town", "urban", "--seed", "3", *common, "--out", str(tmp_path / "town")]) == 0
+    capsys.readouterr()
+    rows = [json.loads((tmp_path / f"{name}.json").read_text())["rows"] for name in ("file", "town")]
+    assert rows[0] == rows[1] and rows[0][0]["short"]["n"] == 4
+    assert main(["missions", "--world", str(tmp_path / "missing.geojson"), "--out", str(tmp_path / "x")]) == 2
+    assert "no such file" in capsys.readouterr().err

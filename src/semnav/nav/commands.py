@@ -35,6 +35,8 @@ def register(sub) -> None:
                                    "world and judge it by ground truth. Draws the true and given maps, the "
                                    "trajectories, start, goal and the baseline's waypoints.")
     p.add_argument("--town", choices=TOWNS, default="suburban", help="town (default suburban)")
+    p.add_argument("--world", default=None, metavar="FILE.geojson",
+                   help="run in this world file instead of --town/--seed (`semnav world --out` writes one)")
     p.add_argument("--seed", type=seed_int, default=0, help="town seed (default 0)")
     p.add_argument("--method", action="append", choices=sorted(METHODS), default=None,
                    help="method to run (repeatable; default baseline)")
@@ -55,6 +57,8 @@ def register(sub) -> None:
                                    "rates and failure reasons as markdown, CSV and JSON. --distortion table1 runs "
                                    "the paper's twelve Table I conditions.")
     q.add_argument("--town", choices=TOWNS, default="suburban", help="town (default suburban)")
+    q.add_argument("--world", default=None, metavar="FILE.geojson",
+                   help="run in this world file instead of --town/--seed (`semnav world --out` writes one)")
     q.add_argument("--seed", type=seed_int, default=0, help="town seed (default 0)")
     q.add_argument("--method", choices=sorted(METHODS), default="baseline", help="method (default baseline)")
     q.add_argument("--distortion", action="append", default=None,
@@ -66,6 +70,17 @@ def register(sub) -> None:
     q.add_argument("--mission-seed", type=seed_int, default=0, help="mission sampling seed (default 0)")
     q.add_argument("--out", required=True, metavar="PREFIX", help="writes PREFIX.md, PREFIX.csv, PREFIX.json")
     q.set_defaults(func=run_missions_cmd)
+
+
+def _world(args):
+    """The world a command runs in: the --world file, else the town --town at --seed."""
+    if args.world:
+        from semnav.world.geojson import load_world
+
+        return load_world(args.world)
+    from semnav.world.towns import make_town
+
+    return make_town(args.town, args.seed)
 
 
 def _mission_from_plan(args, world, omap):
@@ -101,7 +116,6 @@ def run_mission_cmd(args) -> int:
     from semnav.maps.overhead import OverheadMap
     from semnav.nav.method import method_factory
     from semnav.nav.mission import run_missions
-    from semnav.world.towns import make_town
 
     for path in (args.out, args.json):
         if path:
@@ -109,7 +123,7 @@ def run_mission_cmd(args) -> int:
     distortions = parse_distortions(args.distortion)
     methods = args.method or ["baseline"]
     factories = [method_factory(m) for m in methods]
-    world = make_town(args.town, args.seed)
+    world = _world(args)
     omap = OverheadMap.from_world(world)
     if args.plan:
         mission = _mission_from_plan(args, world, omap)
@@ -150,7 +164,6 @@ def run_missions_cmd(args) -> int:
     from semnav.maps.overhead import OverheadMap
     from semnav.nav.method import method_factory
     from semnav.nav.mission import label_success_rate, reason_counts, run_missions, success_rate
-    from semnav.world.towns import make_town
 
     prefix = Path(args.out)
     for suffix in (".md", ".csv", ".json"):
@@ -160,7 +173,7 @@ def run_missions_cmd(args) -> int:
         conditions += [(d,) for d in TABLE1_CONDITIONS] if text == "table1" else [parse_distortions(text)]
     kinds = args.kind or ["short", "long"]
     factory = method_factory(args.method)
-    world = make_town(args.town, args.seed)
+    world = _world(args)
     omap = OverheadMap.from_world(world)
     missions = {k: sample_missions(world, k, args.trials, args.mission_seed, omap=omap) for k in kinds}
     rows = []
@@ -178,10 +191,12 @@ def run_missions_cmd(args) -> int:
         print(f"{row['distortion']:>16s}  " + "  ".join(f"{k} {row[k]['success']:.2f}" for k in kinds), flush=True)
     elapsed, cpu = time.time() - t0, time.process_time() - cpu0
     command = "semnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    meta = {"command": command, "method": args.method, "town": args.town, "town_seed": args.seed,
+    meta = {"command": command, "method": args.method, "town": args.world or args.town,
+            "town_seed": None if args.world else args.seed,
             "mission_seed": args.mission_seed, "trials": args.trials, "elapsed_s": round(elapsed, 1), "cpu_s": round(cpu, 1),
             "machine": f"{platform.machine()} {platform.processor() or ''}".strip(), "python": platform.python_version()}
-    md = [f"# {args.method}: mission success rate, {args.town} (seed {args.seed})", "",
+    where = f"world {args.world}" if args.world else f"{args.town} (seed {args.seed})"
+    md = [f"# {args.method}: mission success rate, {where}", "",
           f"{args.trials} seeded missions per cell (mission seed {args.mission_seed}); produced by `{command}` "
           f"in {elapsed:.0f} s wall, {cpu:.0f} s CPU (one process) on {meta['machine']}. Short missions cycle "
           "bridge, building and intersection tasks. Success is judged by place (the route's regions in order, "
