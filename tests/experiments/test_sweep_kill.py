@@ -3,6 +3,7 @@ table an uninterrupted run writes, byte for byte."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -59,3 +60,6 @@ def test_kill_leaves_no_worker_and_the_rerun_equals_an_uninterrupted_run(tmp_pat
     assert not list((killed / "trials").glob(".*"))
     for name in ("table2.json", "table2.md", "table2.csv"):
         assert (killed / name).read_bytes() == (whole / name).read_bytes(), name
+    record = json.loads((whole / "table2.json").read_text())["run"]  # what the table was made with
+    assert {"run", "navigator", "baseline", "missions"} <= set(record["configs"])
+    assert "judge" in record["configs"]["run"] and "perception" in record["models"] and "numpy" in record["libraries"]

@@ -240,6 +240,9 @@ def reproduce_table(table: str, cfg: ReproduceConfig, out: Path, progress: bool 
                         ray_address=cfg.ray_address, chunk=cfg.chunk, progress=progress)
     rows = aggregate(table, trials, results)
     seed = list(HELDOUT_MISSION_SEEDS) if table == "heldout" else cfg.seed  # the held-out sets fix their own
-    write_table(table, rows, out, {"trials": cfg.trials, "seed": seed, "methods": list(cfg.methods)})
+    from semnav.experiments.records import run_record
+
+    write_table(table, rows, out, {"trials": cfg.trials, "seed": seed, "methods": list(cfg.methods),
+                                   "run": run_record()})
     return rows
 

@@ -191,7 +191,9 @@ def run_missions_cmd(args) -> int:
         print(f"{row['distortion']:>16s}  " + "  ".join(f"{k} {row[k]['success']:.2f}" for k in kinds), flush=True)
     elapsed, cpu = time.time() - t0, time.process_time() - cpu0
     command = "semnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    meta = {"command": command, "method": args.method, "town": args.world or args.town,
+    from semnav.experiments.records import run_record
+
+    meta = {"command": command, "run": run_record(), "method": args.method, "town": args.world or args.town,
             "town_seed": None if args.world else args.seed,
             "mission_seed": args.mission_seed, "trials": args.trials, "elapsed_s": round(elapsed, 1), "cpu_s": round(cpu, 1),
             "machine": f"{platform.machine()} {platform.processor() or ''}".strip(), "python": platform.python_version()}

@@ -37,6 +37,7 @@ import numpy as np
 
 from semnav.errors import ConfigError
 from semnav.experiments.judge import judge
+from semnav.experiments.records import run_record, shipped_models
 from semnav.experiments.reproduce import cell_notes, cell_stats, write_table_files
 from semnav.maps.distortions import DistortionConfig, distort_map, parse_distortions
 from semnav.maps.missions import Mission, MissionConfig, sample_missions
@@ -107,26 +108,6 @@ def baseline_method() -> Method:
     from semnav.nav.baseline import WaypointBaseline
 
     return WaypointBaseline()
-
-
-def shipped_models() -> dict:
-    """Which shipped models a run used: a short hash of each manifest, and each policy's
-    training iteration (recorded with every transfer table)."""
-    import hashlib
-    import json
-
-    import semnav
-
-    root = Path(semnav.__file__).parent / "models"
-    out = {}
-    for manifest in sorted(root.glob("**/manifest.json")):
-        text = manifest.read_bytes()
-        entry = {"manifest_sha256": hashlib.sha256(text).hexdigest()[:12]}
-        data = json.loads(text)
-        if "iteration" in data:
-            entry["iteration"] = data["iteration"]
-        out[str(manifest.parent.relative_to(root))] = entry
-    return out
 
 
 def method_factory(name: str) -> Callable[[], Method]:
@@ -326,7 +307,7 @@ def run_transfer(methods: Sequence[str] | Mapping[str, Callable[[], Method]] = (
                     row["cells"][f"{m}/{plan}"] = cell
             rows.append(row)
         write_transfer_table(table, rows, out, {"trials": trials, "seed": seed, "methods": list(factories),
-                                                "models": distinct, "config": cfg.to_dict()})
+                                                "models": distinct, "config": cfg.to_dict(), "run": run_record()})
         tables_out[table] = rows
     return tables_out
 
