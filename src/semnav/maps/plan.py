@@ -33,6 +33,7 @@ from shapely.geometry.base import BaseGeometry
 from semnav.cliutil import atomic_path
 from semnav.errors import SemnavError
 from semnav.maps.overhead import OverheadMap
+from semnav.world.geojson import read_text
 from semnav.vocabulary import BEHAVIOURS, TRANSITIONS
 
 
@@ -231,18 +232,9 @@ def save_plan(plan: Plan, path: str | Path) -> None:
 
 def load_plan(path: str | Path) -> Plan:
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise PlanError(f"plan file {path} does not exist") from None
-    except IsADirectoryError:
-        raise PlanError(f"plan file {path} is a folder, not a file") from None
-    except UnicodeDecodeError:
-        raise PlanError(f"plan file {path} is not UTF-8 text") from None
-    except OSError as e:
-        raise PlanError(f"plan file {path} cannot be read: {e.strerror}") from None
+    text = read_text(path, "plan file", PlanError)
     try:
         data = yaml.safe_load(text) if path.suffix.lower() in (".yaml", ".yml") else json.loads(text)
-    except (yaml.YAMLError, json.JSONDecodeError) as e:
+    except (yaml.YAMLError, json.JSONDecodeError, RecursionError) as e:
         raise PlanError(f"plan file {path} cannot be parsed: {str(e).splitlines()[0]}") from None
     return plan_from_dict(data)

@@ -79,12 +79,12 @@ def save_world(world: World, path: str | Path) -> None:
         tmp.write_text(json.dumps(world_to_geojson(world)))
 
 
-def read_json(path: str | Path, what: str, error=WorldFileError):
-    """The JSON document in `path`; every way reading it can fail is one `error` naming the
-    file (issue 17): missing, a folder, unreadable, not UTF-8, not JSON, nested too deep."""
+def read_text(path: str | Path, what: str, error=WorldFileError) -> str:
+    """The UTF-8 text in `path`; every way reading it can fail is one `error` naming the
+    file (issue 17): missing, a folder, unreadable, not UTF-8."""
     path = Path(path)
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise error(f"{path}: no such file") from None
     except IsADirectoryError:
@@ -93,6 +93,14 @@ def read_json(path: str | Path, what: str, error=WorldFileError):
         raise error(f"{path}: cannot read ({e.strerror or e})") from None
     except UnicodeDecodeError:
         raise error(f"{path}: not a {what} (not UTF-8 text)") from None
+
+
+def read_json(path: str | Path, what: str, error=WorldFileError):
+    """The JSON document in `path`, read as `read_text` does; not JSON, or nested too deep,
+    is one `error` too."""
+    text = read_text(path, what, error)
+    try:
+        return json.loads(text)
     except (json.JSONDecodeError, RecursionError) as e:
         raise error(f"{path}: not valid JSON ({' '.join(str(e).split())})") from None
 
