@@ -328,7 +328,7 @@ def test_navigate_plan_goal_runs_to_the_result():
 
 
 def test_navigator_factory_needs_an_existing_plan(tmp_path):
-    with pytest.raises(SemnavError, match="does not exist"):
+    with pytest.raises(SemnavError, match="no such file"):
         make_navigator(NodeParams(plan=str(tmp_path / "none.json")))
 
 
