@@ -541,7 +541,7 @@ class SemanticNavigator:
         along the plan's first facade (a quarter turn back when the robot is already on the
         one beyond the corner); forget it on leaving the building's steps."""
         sense = self._senses[min(self._subgoal, len(self._senses) - 1)]
-        if not sense or self._subgoal >= len(self._senses) and not self._senses[-1]:
+        if not sense:
             self._c.facade_ref = None
             return
         if self._c.facade_ref is None and self.plan.steps[reached].goal == "along_building":

@@ -59,20 +59,18 @@ class ScanSpec:
             raise ValueError(f"scan has shape {raw.shape}; expected (..., {self.n_beams}) for {self}")
         with np.errstate(invalid="ignore"):
             valid = np.isposinf(raw) | (np.isfinite(raw) & (raw >= 0.0) & (raw <= self.range_max))
-        out = np.where(valid, np.minimum(raw, self.range_max), np.inf).reshape(-1, self.n_beams)
-        flat_valid = valid.reshape(-1, self.n_beams)
+        ok = valid.reshape(-1, self.n_beams)
+        seen = np.where(ok, np.minimum(raw, self.range_max), 0.0).reshape(ok.shape)
+        # The nearest valid beam before and after each one, round the circle: indices over
+        # three copies of the scan, so that a run of invalid beams may wrap past beam 0.
         n = self.n_beams
         index = np.arange(3 * n)
-        for row, ok in zip(out, flat_valid):
-            if ok.all():
-                continue
-            if not ok.any():
-                row[:] = 0.0
-                continue
-            tiled_ok, tiled = np.tile(ok, 3), np.tile(row, 3)
-            before = np.maximum.accumulate(np.where(tiled_ok, index, -1))[n:2 * n]
-            after = np.minimum.accumulate(np.where(tiled_ok, index, 3 * n)[::-1])[::-1][n:2 * n]
-            row[~ok] = np.minimum(tiled[before], tiled[after])[~ok]
+        tiled = np.tile(ok, 3)
+        before = np.maximum.accumulate(np.where(tiled, index, -1), axis=1)[:, n:2 * n] % n
+        after = np.minimum.accumulate(np.where(tiled, index, 3 * n)[:, ::-1], axis=1)[:, ::-1][:, n:2 * n] % n
+        rows = np.arange(len(ok))[:, None]
+        fill = np.minimum(seen[rows, before], seen[rows, after])
+        out = np.where(ok, seen, np.where(ok.any(axis=1, keepdims=True), fill, 0.0))
         return out.reshape(raw.shape), valid
 
     def to_dict(self) -> dict:
