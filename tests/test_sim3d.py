@@ -12,7 +12,8 @@ from semnav.sim3d.collision import CollisionChecker, box_triangle_overlap, refer
 from semnav.sim3d.lidar import (AGENT_KIND, BruteForceCaster, LidarConfig, cast_cylinders, cloud_to_scan,
                                 directions)
 from semnav.sim3d.scene import FACE_KIND_ID, Heightfield, build_scene, crop_scene
-from semnav.sim3d.vehicle import (CarConfig, CarState, TrackingController, chassis_frame, step_bicycle)
+from semnav.sim.car import CarConfig, CarState, TrackingController, step_bicycle
+from semnav.sim3d.chassis import chassis_frame
 from semnav.world.towns import make_town
 from worlds import building_field, cross_intersection, straight_bridge
 

@@ -34,7 +34,7 @@ from semnav.sensors.scan import ScanSpec
 from semnav.carla.control import ControlCommand, ControlMapConfig, to_vehicle_control
 from semnav.carla.convert import carla_lidar_to_scan, carla_location_to_enu, carla_yaw_to_enu
 from semnav.sim3d.lidar import LidarConfig
-from semnav.sim3d.vehicle import CarConfig, CarState, ControllerConfig, TrackingController
+from semnav.sim.car import CarConfig, CarState, ControllerConfig, TrackingController
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 CARLA takes normalised inputs: `steer` in [-1, 1] (positive turns right: clockwise, as
 its yaw), scaled by the front wheels' `max_steer_angle` in the vehicle's physics;
 `throttle` and `brake` in [0, 1]; `reverse` selects the reverse gear (throttle then
-drives backward). semnav's controller (`semnav.sim3d.vehicle.TrackingController`) gives
+drives backward). semnav's controller (`semnav.sim.car.TrackingController`) gives
 a wheel angle (rad, positive left) and an acceleration along the direction of travel
 (m/s^2), so:
 

@@ -21,7 +21,8 @@ import numpy as np
 import shapely
 
 from semnav.sim3d.scene import Scene3D
-from semnav.sim3d.vehicle import CarConfig, CarState, chassis_frame, footprint, wheel_points
+from semnav.sim.car import CarConfig, CarState, footprint, wheel_points
+from semnav.sim3d.chassis import chassis_frame
 
 
 def box_triangle_overlap(center: np.ndarray, axes: np.ndarray, half: np.ndarray,

@@ -11,7 +11,7 @@ import shapely
 from semnav.sim3d.lidar import AGENT_KIND
 from semnav.sim3d.scene import FACE_KIND_ID, FACE_KINDS, crop_scene
 from semnav.sim3d.sim import Sim3D, Sim3DConfig
-from semnav.sim3d.vehicle import footprint
+from semnav.sim.car import footprint
 
 KIND_COLOURS = {"ground": "#b9c7a3", "water": "#4f86c6", "deck": "#555555", "building": "#c9a27e",
                 "railing": "#5a3d2b", "fence": "#7a6a53", "clutter": "#d95f02", "agent": "#e7298a"}

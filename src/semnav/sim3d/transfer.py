@@ -11,7 +11,7 @@ the paper):
   Table III's "original" column is Table II's suburban cell (the same missions).
 
 What changes from the 2D runs is the robot and its senses, not the method: a kinematic
-bicycle (`semnav.sim3d.vehicle`) driven by the tracking controller from the method's
+bicycle (`semnav.sim.car`) driven by the tracking controller from the method's
 world-frame accelerations, a 32-channel LiDAR whose cloud is turned into the 36-beam
 scan by pointcloud_to_laserscan semantics, 3D collisions, and deformed ground in rural.
 Methods are `semnav.nav.method.Method` objects, exactly those the 2D mission runner
@@ -46,7 +46,7 @@ from semnav.maps.plan import Plan, check_plan_on_map
 from semnav.nav.method import Method, Observation, Status
 from semnav.nav.safety import SafetyConfig
 from semnav.sim3d.sim import Sim3D, Sim3DConfig
-from semnav.sim3d.vehicle import CarConfig
+from semnav.sim.car import CarConfig
 from semnav.vocabulary import BEHAVIOURS
 
 SKEW30 = "skew:30"

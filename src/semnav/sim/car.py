@@ -1,5 +1,5 @@
-"""A car-like robot: kinematic bicycle, the controller that makes it track the policy's
-commands, and its pose on uneven ground (issue 8, part 3).
+"""A car-like robot: kinematic bicycle and the controller that makes it track the policy's
+commands (issue 8, part 3; the 2D and 3D simulators' car, issue 15).
 
 The policy was trained on a double integrator: each step it asks for a world-frame
 acceleration (a_x, a_y). A car cannot move sideways, so `TrackingController` integrates
@@ -17,9 +17,8 @@ sec. 2.2, with the centre of mass midway between the axles):
     x' = v cos(psi + beta),  y' = v sin(psi + beta),  psi' = v / l_r * sin(beta)
 
 with steering angle |delta| <= max_steer, steering rate and acceleration limits and
-speed in [-reverse_max, speed_max]. The chassis rests on the four wheel contact points
-(`chassis_frame`), so it pitches and rolls with the terrain and the deck, and the LiDAR
-mounted on it tilts with it.
+speed in [-reverse_max, speed_max]. In 3D the chassis rests on the four wheel contact
+points (`semnav.sim3d.chassis.chassis_frame`), so it pitches and rolls with the terrain.
 """
 
 from __future__ import annotations
@@ -197,23 +196,3 @@ def footprint(state: CarState, cfg: CarConfig) -> np.ndarray:
     left = np.array([-s, c]) * cfg.width / 2
     p = np.array([state.x, state.y])
     return np.array([p + f + left, p - f + left, p - f - left, p + f - left])
-
-
-def chassis_frame(state: CarState, cfg: CarConfig, surface_height) -> tuple[np.ndarray, np.ndarray]:
-    """(origin (3,), rotation (3, 3)) of the chassis resting on its wheels: the origin is
-    the centre on the ground plane through the contacts, the rotation's columns the
-    body's forward, left and up axes in the world frame. `surface_height(xy (N, 2))`
-    gives the ground (or deck) height."""
-    w = wheel_points(state, cfg)
-    z = surface_height(w)
-    front, rear = (z[0] + z[1]) / 2, (z[2] + z[3]) / 2
-    left, right = (z[0] + z[2]) / 2, (z[1] + z[3]) / 2
-    c, s = math.cos(state.yaw), math.sin(state.yaw)
-    fwd = np.array([c * cfg.wheelbase, s * cfg.wheelbase, front - rear])
-    fwd /= np.linalg.norm(fwd)
-    lat = np.array([-s * cfg.track, c * cfg.track, left - right])
-    up = np.cross(fwd, lat)
-    up /= np.linalg.norm(up)
-    lat = np.cross(up, fwd)
-    origin = np.array([state.x, state.y, float(z.mean())])
-    return origin, np.column_stack([fwd, lat, up])
