@@ -24,11 +24,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from semnav.sensors.scan import ScanSpec
+from semnav.sim.car import CarConfig, CarState, ControllerConfig, TrackingController, step_bicycle
 from semnav.sim.labeller import GroundTruthLabeller
 from semnav.sim3d.collision import CollisionChecker
 from semnav.sim3d.lidar import Cloud, Lidar3D, LidarConfig, cloud_to_scan
 from semnav.sim3d.scene import Scene3D, SceneConfig, build_scene
-from semnav.sim.car import CarConfig, CarState, ControllerConfig, TrackingController, step_bicycle
 from semnav.sim3d.chassis import chassis_frame
 from semnav.world.clutter import DynamicAgents
 from semnav.world.model import World
