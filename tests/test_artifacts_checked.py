@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from corrupt import PERCEPTION_CASES, POLICY, POLICY_CASES, broken_copy
 
+from semnav.artifacts import ArtifactError
 from semnav.errors import SemnavError
-from semnav.io.artifacts import ArtifactError
 from semnav.perception.classifier import BehaviorClassifier, default_model_path
 from semnav.policy.inference import TransitionPolicy
 

@@ -386,12 +386,12 @@ def test_bad_input_is_one_line_exit_2_and_no_output(name, inputs, tmp_path, caps
 
 
 def test_disk_full_at_the_final_write_is_one_line_and_leaves_no_temp_file(tmp_path, capsys, monkeypatch):
-    import semnav.cliutil
+    import semnav.artifacts
 
     def full(src, dst):
         raise OSError(errno.ENOSPC, "No space left on device", str(dst))
 
-    monkeypatch.setattr(semnav.cliutil.os, "replace", full)
+    monkeypatch.setattr(semnav.artifacts.os, "replace", full)
     out_dir = tmp_path / "out"
     out_dir.mkdir()
     code = main(["world", "--scenario", "bridge", "--out", str(out_dir / "w.geojson")])
@@ -446,8 +446,7 @@ def test_the_same_commands_accept_good_inputs(inputs, tmp_path, capsys):
 
 KILLED_WRITER = """
 import os, sys, time
-from semnav.cliutil import atomic_path
-from semnav.io.artifacts import staged_folder
+from semnav.artifacts import atomic_path, staged_folder
 with atomic_path(sys.argv[1]) as tmp, staged_folder(sys.argv[2]) as folder:
     tmp.write_text("half")
     (folder / "manifest.json").write_text("{}")
@@ -471,8 +470,7 @@ def test_no_temp_file_survives_a_kill(tmp_path):
     assert len(left) == 2 and all(name.startswith((".table.json.", ".model.")) for name in left), left
     mine = tmp_path / f".table.json.{os.getpid()}.live.json"  # a live writer's file stays
     mine.write_text("in progress")
-    from semnav.cliutil import atomic_path
-    from semnav.io.artifacts import staged_folder
+    from semnav.artifacts import atomic_path, staged_folder
 
     with atomic_path(out) as tmp:
         tmp.write_text("{}")

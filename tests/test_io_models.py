@@ -223,7 +223,7 @@ def test_staged_folder_gives_artifacts_the_usual_modes(tmp_path):
 
     from safetensors.numpy import save_file
 
-    from semnav.io.artifacts import staged_folder
+    from semnav.artifacts import staged_folder
 
     umask = os.umask(0)
     os.umask(umask)

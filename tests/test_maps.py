@@ -11,11 +11,12 @@ from shapely.geometry import Point
 
 from semnav.errors import ConfigError, SemnavError, WorldFileError
 from semnav.maps.costmap import astar, path_cost, reference_astar
+from semnav.maps.gates import gates, is_mouth
 from semnav.maps.missions import MissionConfig, drives_clear, sample_missions
 from semnav.maps.overhead import OverheadMap, load_map, map_from_geojson, map_to_geojson, save_map
 from semnav.maps.plan import (BEARING_RADIUS, Plan, PlanError, PlanStep, load_plan, plan_from_dict, save_plan,
                               transition_bearing)
-from semnav.maps.planner import find_route, gates, is_mouth, metric_path, plan_route
+from semnav.maps.planner import find_route, metric_path, plan_route
 from semnav.sim.labeller import GroundTruthLabeller
 from semnav.vocabulary import BEHAVIOUR_ID, TRANSITIONS
 from semnav.world.towns import make_town

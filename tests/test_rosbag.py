@@ -11,8 +11,8 @@ import pytest
 pytest.importorskip("rosbags", reason="rosbag input needs the 'rosbags' package (test extra)")
 
 from semnav.cli import main  # noqa: E402
+from semnav.artifacts import load_npz  # noqa: E402
 from semnav.errors import SemnavError  # noqa: E402
-from semnav.io.artifacts import load_npz  # noqa: E402
 from semnav.io.rosbag import (BagIngestConfig, bag_topics, interpolate_odometry, make_typestore,  # noqa: E402
                               odometry_state, pointcloud2_points, quaternion_yaw, read_bag)
 from semnav.sensors.scan import ScanSpec  # noqa: E402

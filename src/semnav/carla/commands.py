@@ -29,7 +29,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from semnav.carla.client import CarlaConfig, CarlaRunner
-    from semnav.cliutil import atomic_path, check_writable
+    from semnav.artifacts import atomic_path, check_writable
     from semnav.maps.overhead import load_map
     from semnav.maps.plan import load_plan
     from semnav.sim3d.transfer import method_factory

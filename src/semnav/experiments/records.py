@@ -30,7 +30,7 @@ def shipped_models() -> dict:
 def run_record() -> dict:
     """The configs (as their defaults stand in this checkout), model hashes and library
     versions, JSON-ready."""
-    from semnav.io.artifacts import library_versions
+    from semnav.artifacts import library_versions
     from semnav.maps.missions import MissionConfig
     from semnav.nav.baseline import PurePursuitConfig
     from semnav.nav.mission import RunConfig

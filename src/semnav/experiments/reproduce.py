@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from semnav.cliutil import atomic_path
+from semnav.artifacts import atomic_path
 from semnav.experiments import paper
 from semnav.experiments.stats import wilson_interval
 from semnav.experiments.sweep import Trial, run_sweep

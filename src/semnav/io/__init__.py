@@ -1,1 +1,2 @@
-"""Input and output: artifact folders, rosbag and KITTI readers."""
+"""Input and output adapters: rosbag and KITTI readers, scan assembly, ONNX export, the ROS 2 node.
+Artifact folders and atomic writes are the foundation module `semnav.artifacts`."""

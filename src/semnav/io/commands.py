@@ -9,7 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from semnav.cliutil import atomic_path, check_writable, finite_float, int_in
+from semnav.artifacts import atomic_path, check_writable
+from semnav.cliutil import finite_float, int_in
 from semnav.errors import SemnavError
 
 DATA_FORMAT = "semnav-scans/1"  # the format `semnav collect` writes; ingest writes the same arrays

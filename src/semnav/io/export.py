@@ -390,7 +390,7 @@ def export_onnx(out: str | Path, classifier=None, policies: dict | None = None,
     Returns the manifest: per network, its file, input/output names and shapes, and the
     largest deviation from torch; `missing` names what could not be exported and why."""
     _require_onnx()
-    from semnav.io.artifacts import staged_folder, write_manifest
+    from semnav.artifacts import staged_folder, write_manifest
     from semnav.policy.observation import obs_dim
 
     networks, missing = {}, {}

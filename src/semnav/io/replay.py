@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from semnav.artifacts import load_npz
 from semnav.errors import SemnavError
-from semnav.io.artifacts import load_npz
 from semnav.vocabulary import BEHAVIOURS
 
 JUMP = 5.0  # m between consecutive poses that marks a new run (a respawn), not motion

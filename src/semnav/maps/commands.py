@@ -3,7 +3,8 @@ a map and write the plan a robot is given)."""
 
 from __future__ import annotations
 
-from semnav.cliutil import MAX_EXTENT, atomic_path, check_writable, seed_int, xy_pair
+from semnav.artifacts import atomic_path, check_writable
+from semnav.cliutil import MAX_EXTENT, seed_int, xy_pair
 
 
 def register(sub) -> None:

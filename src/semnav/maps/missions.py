@@ -22,9 +22,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from semnav.errors import ConfigError
+from semnav.maps.gates import gates, is_mouth
 from semnav.maps.overhead import OverheadMap
 from semnav.maps.plan import Plan, PlanError
-from semnav.maps.planner import find_route, gates, is_mouth
+from semnav.maps.planner import find_route
 from semnav.sim.labeller import GroundTruthLabeller
 from semnav.vocabulary import BEHAVIOUR_ID
 from semnav.world.model import World

@@ -44,7 +44,7 @@ from shapely.geometry import LineString, Polygon, mapping, shape
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import polylabel
 
-from semnav.cliutil import atomic_path
+from semnav.artifacts import atomic_path
 from semnav.errors import WorldFileError
 from semnav.world.model import REGION_KINDS, REGION_PRIORITY, World, is_directional
 

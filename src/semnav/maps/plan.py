@@ -30,8 +30,9 @@ import yaml
 from shapely.geometry import Point
 from shapely.geometry.base import BaseGeometry
 
-from semnav.cliutil import atomic_path
+from semnav.artifacts import atomic_path
 from semnav.errors import SemnavError
+from semnav.maps.gates import gates
 from semnav.maps.overhead import OverheadMap
 from semnav.world.geojson import read_text
 from semnav.vocabulary import BEHAVIOURS, TRANSITIONS
@@ -103,8 +104,6 @@ class Plan:
                 runs.append([b, sid, sid])
         if len(runs) < 2:
             raise PlanError(f"the route stays in {runs[0][0]}; a plan needs at least one transition")
-        from semnav.maps.planner import gates
-
         gate_of = {(a, b): g for a, b, g in zip(route[:-1], route[1:], gates(omap, list(route)))}
         steps = []
         for (b0, _, s_last), (b1, g_first, _) in zip(runs[:-1], runs[1:]):

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from shapely.plotting import plot_polygon  # noqa: E402
 
-from semnav.cliutil import atomic_path  # noqa: E402
+from semnav.artifacts import atomic_path  # noqa: E402
 from semnav.maps.overhead import OverheadMap  # noqa: E402
 from semnav.world.plot import BEHAVIOUR_COLOURS, _KIND_COLOUR, behaviour_legend  # noqa: E402
 

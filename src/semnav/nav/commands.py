@@ -6,7 +6,8 @@ from __future__ import annotations
 import argparse
 import math
 
-from semnav.cliutil import MAX_EXTENT, check_writable, int_in, seed_int
+from semnav.artifacts import check_writable
+from semnav.cliutil import MAX_EXTENT, int_in, seed_int
 
 MAX_MISSIONS = 1000  # missions a command samples: a cell of 1,000 takes about 5 minutes here
 mission_count = int_in(1, MAX_MISSIONS, "mission_count")
@@ -109,7 +110,7 @@ def _mission_from_plan(args, world, omap):
 def run_mission_cmd(args) -> int:
     import json
 
-    from semnav.cliutil import atomic_path
+    from semnav.artifacts import atomic_path
     from semnav.errors import ConfigError
     from semnav.maps.distortions import parse_distortions
     from semnav.maps.missions import sample_missions
@@ -158,7 +159,7 @@ def run_missions_cmd(args) -> int:
     import time
     from pathlib import Path
 
-    from semnav.cliutil import atomic_path
+    from semnav.artifacts import atomic_path
     from semnav.maps.distortions import TABLE1_CONDITIONS, distortion_name, parse_distortions
     from semnav.maps.missions import sample_missions
     from semnav.maps.overhead import OverheadMap

@@ -15,7 +15,7 @@ import numpy as np  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Patch  # noqa: E402
 
-from semnav.cliutil import atomic_path  # noqa: E402
+from semnav.artifacts import atomic_path  # noqa: E402
 from semnav.maps.overhead import OverheadMap  # noqa: E402
 from semnav.maps.planner import waypoints_for  # noqa: E402
 from semnav.nav.mission import MissionResult  # noqa: E402

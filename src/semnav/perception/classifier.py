@@ -22,9 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
+from semnav.artifacts import (ArtifactError, one_line, artifact_file, load_npz, load_safetensors, read_manifest,
+                              write_manifest)
 from semnav.errors import SemnavError
-from semnav.io.artifacts import (ArtifactError, one_line, artifact_file, load_npz, load_safetensors, read_manifest,
-                                 write_manifest)
 from semnav.perception.clusters import ClusterModel
 from semnav.perception.config import PerceptionConfig
 from semnav.perception.encoder import NumpyEncoder, vae_shapes

@@ -7,6 +7,7 @@ import numpy as np
 from semnav.perception.config import DataConfig
 from semnav.sensors.scan import ScanSpec
 from semnav.sim.collect import collect
+from semnav.vocabulary import N_BEHAVIOURS
 from semnav.world import make_town
 
 
@@ -37,3 +38,19 @@ def training_scans(cfg: DataConfig, spec: ScanSpec = ScanSpec(), progress: bool 
 def normalise(scans: np.ndarray, spec: ScanSpec) -> np.ndarray:
     """REP-117 sanitising, then r / range_max in [0, 1] (what the network sees)."""
     return (spec.sanitize(scans) / spec.range_max).astype(np.float32)
+
+
+def fit_subsample(behaviour: np.ndarray, n: int, balance: bool, seed: int) -> np.ndarray:
+    """Indices of the points HDBSCAN is fitted on. Balanced: an equal quota per ground-truth
+    behaviour (all of a rarer one), the rest of n drawn at random, so that rare behaviours
+    (a bridge exit is ~1% of driving) are dense enough to form clusters."""
+    rng = np.random.default_rng(seed)
+    if not balance or n >= len(behaviour):
+        return np.sort(rng.choice(len(behaviour), min(n, len(behaviour)), replace=False))
+    quota = n // N_BEHAVIOURS
+    chosen = [rng.choice(idx, min(quota, len(idx)), replace=False)
+              for idx in (np.flatnonzero(behaviour == c) for c in range(N_BEHAVIOURS)) if len(idx)]
+    picked = np.concatenate(chosen)
+    rest = np.setdiff1d(np.arange(len(behaviour)), picked)
+    extra = rng.choice(rest, min(n - len(picked), len(rest)), replace=False)
+    return np.sort(np.concatenate([picked, extra]))

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from semnav.cliutil import atomic_path
+from semnav.artifacts import atomic_path
 from semnav.perception.classifier import BehaviorClassifier
 from semnav.perception.dataset import collect_scans
 from semnav.vocabulary import BEHAVIOURS, N_BEHAVIOURS, are_adjacent
@@ -76,8 +76,7 @@ class KnnCeiling:
     def __init__(self, clf: BehaviorClassifier, k: int = 5, points: int = 40000, progress: bool = True) -> None:
         from sklearn.neighbors import KNeighborsClassifier
 
-        from semnav.perception.dataset import normalise, training_scans
-        from semnav.perception.train import fit_subsample
+        from semnav.perception.dataset import fit_subsample, normalise, training_scans
 
         train = training_scans(clf.config.data, clf.spec, progress)
         idx = fit_subsample(train["behaviour"], points, balance=True, seed=0)

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from semnav.cliutil import atomic_path  # noqa: E402
+from semnav.artifacts import atomic_path  # noqa: E402
 from semnav.sensors.scan import ScanSpec  # noqa: E402
 
 

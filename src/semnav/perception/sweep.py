@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from semnav.cliutil import atomic_path
+from semnav.artifacts import atomic_path
 from semnav.perception.classifier import BehaviorClassifier
 from semnav.perception.dataset import collect_scans, normalise, training_scans
 from semnav.perception.evaluate import DEFAULT_SETS, HeldOutSet, evaluate_scans

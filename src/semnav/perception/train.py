@@ -9,33 +9,17 @@ from pathlib import Path
 
 import numpy as np
 
+from semnav.artifacts import array_hash, staged_folder
 from semnav.errors import SemnavError
-from semnav.io.artifacts import array_hash, staged_folder
 from semnav.perception.classifier import BehaviorClassifier
 from semnav.perception.clusters import ClusterModel
 from semnav.perception.config import ClusterConfig, PerceptionConfig
-from semnav.perception.dataset import normalise, training_scans
+from semnav.perception.dataset import fit_subsample, normalise, training_scans
 from semnav.perception.encoder import NumpyEncoder
 from semnav.perception.evaluate import confusion, metrics
 from semnav.perception.labelmap import LabelMap
 from semnav.sensors.scan import ScanSpec
 from semnav.vocabulary import BEHAVIOURS, N_BEHAVIOURS
-
-
-def fit_subsample(behaviour: np.ndarray, n: int, balance: bool, seed: int) -> np.ndarray:
-    """Indices of the points HDBSCAN is fitted on. Balanced: an equal quota per ground-truth
-    behaviour (all of a rarer one), the rest of n drawn at random, so that rare behaviours
-    (a bridge exit is ~1% of driving) are dense enough to form clusters."""
-    rng = np.random.default_rng(seed)
-    if not balance or n >= len(behaviour):
-        return np.sort(rng.choice(len(behaviour), min(n, len(behaviour)), replace=False))
-    quota = n // N_BEHAVIOURS
-    chosen = [rng.choice(idx, min(quota, len(idx)), replace=False)
-              for idx in (np.flatnonzero(behaviour == c) for c in range(N_BEHAVIOURS)) if len(idx)]
-    picked = np.concatenate(chosen)
-    rest = np.setdiff1d(np.arange(len(behaviour)), picked)
-    extra = rng.choice(rest, min(n - len(picked), len(rest)), replace=False)
-    return np.sort(np.concatenate([picked, extra]))
 
 
 def prior_weights(behaviour: np.ndarray, idx: np.ndarray, label_prior: float) -> np.ndarray:

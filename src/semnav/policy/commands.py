@@ -8,7 +8,8 @@ import shlex
 import sys
 from pathlib import Path
 
-from semnav.cliutil import atomic_path, float_in, fraction, int_in
+from semnav.artifacts import atomic_path
+from semnav.cliutil import float_in, fraction, int_in
 from semnav.errors import ConfigError
 
 # Issue 17: bounds sized to the project machine (2 cores, 23 GB): past them a run takes

@@ -38,9 +38,8 @@ import numpy as np
 import torch
 from safetensors.torch import save_file
 
-from semnav.cliutil import atomic_path
+from semnav.artifacts import ArtifactError, artifact_file, atomic_path, load_safetensors, one_line, staged_folder
 from semnav.errors import ConfigError
-from semnav.io.artifacts import ArtifactError, artifact_file, load_safetensors, one_line, staged_folder
 from semnav.policy.env import EnvConfig, TransitionVecEnv, make_pool
 from semnav.policy.networks import Actor, Critic
 from semnav.policy.observation import agent_dim

@@ -15,9 +15,9 @@ import numpy as np
 import torch
 from safetensors.torch import save_file
 
+from semnav.artifacts import (ArtifactError, artifact_file, load_safetensors, one_line, read_manifest, staged_folder,
+                              write_manifest)
 from semnav.errors import ConfigError, SemnavError
-from semnav.io.artifacts import (ArtifactError, artifact_file, load_safetensors, one_line, read_manifest,
-                                 staged_folder, write_manifest)
 from semnav.policy.dgppo import DGPPOConfig
 from semnav.policy.env import EnvConfig, TransitionVecEnv, make_pool
 from semnav.policy.networks import Actor

@@ -7,7 +7,8 @@ import sys
 
 import numpy as np
 
-from semnav.cliutil import atomic_path, check_writable, int_in, seed_int
+from semnav.artifacts import atomic_path, check_writable
+from semnav.cliutil import int_in, seed_int
 from semnav.errors import ConfigError
 
 DATA_FORMAT = "semnav-scans/1"

@@ -70,7 +70,7 @@ def register(sub) -> None:
 def run_figure(args) -> int:
     from dataclasses import replace
 
-    from semnav.cliutil import atomic_path
+    from semnav.artifacts import atomic_path
     from semnav.sim3d.figure import save_scene_figure
     from semnav.sim3d.lidar import LidarConfig
     from semnav.sim3d.sim import Sim3DConfig

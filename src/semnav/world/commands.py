@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from semnav.cliutil import atomic_path, check_writable, int_in, seed_int
+from semnav.artifacts import atomic_path, check_writable
+from semnav.cliutil import int_in, seed_int
 from semnav.world.clutter import MAX_CLUTTER
 
 

@@ -28,7 +28,8 @@ import numpy as np
 import shapely
 from shapely.geometry import LineString, Point, Polygon, mapping, shape
 
-from semnav.cliutil import MAX_EXTENT, atomic_path
+from semnav.artifacts import atomic_path
+from semnav.cliutil import MAX_EXTENT
 from semnav.errors import WorldFileError
 from semnav.world.model import (HAZARD_KINDS, OBSTACLE_KINDS, REGION_KINDS, Field, Hazard, Landmark, Obstacle,
                                 Region, World, is_directional)

@@ -1,8 +1,13 @@
-"""Artifact folders (DESIGN.md section 5): a `manifest.json` plus tensors in safetensors or
-npz. Loading never unpickles."""
+"""The foundation for everything semnav writes and reads back (DESIGN.md sections 2 and 5):
+artifact folders (a `manifest.json` plus tensors in safetensors or npz; loading never
+unpickles), and atomic writes (`atomic_path` for a file, `staged_folder` for a folder), so
+no half-written output survives a crash or a kill. Imported downward by world, maps,
+perception, policy, io and the commands; it imports only `semnav` and `semnav.errors`."""
 
 from __future__ import annotations
 
+import contextlib
+import glob
 import hashlib
 import json
 import os
@@ -174,6 +179,76 @@ def load_npz(path: str | Path) -> dict[str, np.ndarray]:
         raise ArtifactError(f"{path} is corrupt or not an npz file: {one_line(e)}") from e
 
 
+def check_writable(path: str | Path) -> Path:
+    """Fail early, before any work, when `path` cannot be written."""
+    path = Path(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise SemnavError(f"output path {path} is a directory; give a file name")
+    if not parent.exists():
+        raise SemnavError(f"output folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise SemnavError(f"output folder {parent} is not writable")
+    return path
+
+
+def temp_prefix(path: Path) -> str:
+    """`.NAME.PID.`: the hidden temporary files and folders beside `path` carry the writer's
+    process id, so that a later write can tell a dead writer's leftovers from a live one's."""
+    return f".{path.name}.{os.getpid()}."
+
+
+def remove_stale_temps(path: Path) -> list[Path]:
+    """Remove the temporaries beside `path` left by writers that no longer run (killed with
+    SIGKILL, or the machine lost power: issue 17, no temp file survives a kill). A live
+    writer's files, and anything not named as `temp_prefix` names them, are left alone."""
+    removed = []
+    head = f".{path.name}."
+    for stale in path.parent.glob(glob.escape(head) + "*"):
+        pid = stale.name[len(head):].split(".", 1)[0]
+        if not pid.isdigit() or _alive(int(pid)):
+            continue
+        with contextlib.suppress(OSError):
+            if stale.is_dir() and not stale.is_symlink():
+                shutil.rmtree(stale)
+            else:
+                stale.unlink()
+            removed.append(stale)
+    return removed
+
+
+def _alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, OSError):
+        return True  # another user's process, or not a pid we can ask about: keep its files
+    return True
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | Path, suffix: str | None = None):
+    """Yield a temporary path beside `path`; on success it replaces `path`, on failure it
+    is removed, so no half-written output is ever left behind."""
+    path = check_writable(path)
+    remove_stale_temps(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=temp_prefix(path), suffix=suffix or path.suffix)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600 files; give the user's usual mode
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
 class staged_folder:
     """Context manager: build an artifact in a temporary folder beside `target`, then move
     it into place in one rename, so a crash never leaves a half-written artifact."""
@@ -182,8 +257,6 @@ class staged_folder:
         self.target = Path(target)
 
     def __enter__(self) -> Path:
-        from semnav.cliutil import remove_stale_temps, temp_prefix
-
         self.target.parent.mkdir(parents=True, exist_ok=True)
         remove_stale_temps(self.target)  # folders a killed writer left behind
         self.tmp = Path(tempfile.mkdtemp(dir=self.target.parent, prefix=temp_prefix(self.target)))
