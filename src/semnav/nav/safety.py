@@ -16,6 +16,16 @@ would reach at the next step, v' = v + a dt, projects it onto the beams' half-sp
 the acceleration that reaches the projected v'. Commands that keep every h_i >= 0 pass
 unchanged, so the learned policy keeps control wherever it is safe.
 
+A car cannot move sideways or stop in any direction, so for a car (`SafetyConfig.car`) the
+filter reasons about the motions it can make instead (`car_safe_accelerations`): the
+tracking controller (`semnav.sim.car`) will steer toward the commanded velocity along an
+arc of known curvature, and braking from the current speed carries the car a known
+distance along it. The car's box, swept along that arc over the stopping distance, must
+keep `margin` from every return, or come no nearer to any than it is now (so a car that
+is already close can still drive away). Commands whose sweep passes are left unchanged;
+otherwise the filter takes the passing arc nearest the command, among the arcs up to the
+steering limit; if none passes, it brakes along the direction of travel.
+
 The learned policy's own barrier (DGPPO's constraint value) is trained for the states its
 training visited; this filter is the last word in the ones it did not (a behaviour read
 wrongly, a plan step out of its training distribution). It sees only the scan, the yaw
@@ -29,6 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from semnav.sensors.scan import ScanSpec
+from semnav.sim.car import CarConfig, ControllerConfig
 
 
 @dataclass(frozen=True)
@@ -42,6 +53,13 @@ class SafetyConfig:
     accel_max: float = 2.0  # m/s^2 per axis, the robot's clip
     passes: int = 3  # projections onto the most violated beam's half-space
     dt: float = 0.1  # s, control period
+    car: CarConfig | None = None  # a car: the swept-arc filter for this car (radius, box, decel unused)
+    controller: ControllerConfig = ControllerConfig()  # how the car turns commands into steering
+    car_margin: float = 0.3  # m kept between the car's box and any return along its sweep
+    car_decel: float = 2.0  # m/s^2 the car's speed falls at when the command asks it to stop
+    car_reaction: float = 0.45  # s before braking bites (one control period + the brake lag)
+    arc_headings: int = 13  # candidate commands: headings from -90 to 90 deg off the nose
+    sweep_samples: int = 10  # poses along each arc where the box is checked
 
 
 def safe_accelerations(scans: np.ndarray, yaw: np.ndarray, velocity: np.ndarray, accel: np.ndarray,
@@ -49,6 +67,8 @@ def safe_accelerations(scans: np.ndarray, yaw: np.ndarray, velocity: np.ndarray,
     """(N, 2) accelerations closest (beam by beam) to `accel` that keep every beam's
     braking barrier non-negative at the next step. `scans` (N, n_beams) sanitised ranges
     in metres, `yaw` (N,) rad, `velocity` and `accel` (N, 2) world frame."""
+    if cfg.car is not None:
+        return car_safe_accelerations(scans, yaw, velocity, accel, spec, cfg)
     scans = np.asarray(scans, dtype=np.float64)
     accel = np.asarray(accel, dtype=np.float64)
     velocity = np.asarray(velocity, dtype=np.float64)
@@ -77,3 +97,69 @@ def footprint_extent(angles: np.ndarray, cfg: SafetyConfig) -> np.ndarray:
     half_length, half_width = cfg.box
     with np.errstate(divide="ignore"):
         return np.minimum(half_length / np.abs(np.cos(angles)), half_width / np.abs(np.sin(angles)))
+
+
+def car_safe_accelerations(scans: np.ndarray, yaw: np.ndarray, velocity: np.ndarray, accel: np.ndarray,
+                           spec: ScanSpec, cfg: SafetyConfig) -> np.ndarray:
+    """(N, 2) world-frame accelerations for N cars (`cfg.car`): `accel` where the car's swept
+    box keeps its margin (see the module docstring), else the passing arc nearest it, else
+    a brake. Inputs as `safe_accelerations`."""
+    car, ctl = cfg.car, cfg.controller
+    scans = spec.sanitize(np.asarray(scans, dtype=np.float64))
+    yaw = np.asarray(yaw, dtype=np.float64)
+    velocity = np.asarray(velocity, dtype=np.float64)
+    accel = np.asarray(accel, dtype=np.float64)
+    n = len(scans)
+    heading = np.column_stack([np.cos(yaw), np.sin(yaw)])
+    speed = (velocity * heading).sum(axis=1)  # signed, along the nose
+    commanded = velocity + accel * cfg.dt
+    # Candidate desired velocities: the command, then the command's speed at headings
+    # across the steering range (the controller turns each into one arc).
+    offsets = np.deg2rad(np.linspace(-90.0, 90.0, cfg.arc_headings))
+    cruise = np.maximum(np.linalg.norm(commanded, axis=1), np.abs(speed))
+    course = yaw[:, None] + offsets[None, :]
+    others = cruise[:, None, None] * np.stack([np.cos(course), np.sin(course)], axis=2)
+    candidates = np.concatenate([commanded[:, None, :], others], axis=1)  # (N, K, 2)
+    ok = _sweep_clear(scans, speed, candidates, yaw, spec, car, ctl, cfg)  # (N, K)
+    distance = np.linalg.norm(candidates - commanded[:, None, :], axis=2)
+    best = np.argmin(np.where(ok, distance, np.inf), axis=1)
+    rows = np.arange(n)
+    chosen = (candidates[rows, best] - velocity) / cfg.dt
+    brake = -velocity / cfg.dt  # a stop request: the controller brakes along the direction of travel
+    out = np.where(ok[:, :1], accel, np.where(ok.any(axis=1)[:, None], chosen, brake))
+    return np.clip(out, -cfg.accel_max, cfg.accel_max)
+
+
+def _sweep_clear(ranges: np.ndarray, speed: np.ndarray, desired: np.ndarray, yaw: np.ndarray, spec: ScanSpec,
+                 car: CarConfig, ctl: ControllerConfig, cfg: SafetyConfig) -> np.ndarray:
+    """(N, K) whether the box, swept over the stopping distance along the arc the controller
+    takes toward each desired velocity (N, K, 2), keeps its margin or closes on nothing."""
+    lr = car.wheelbase / 2
+    error = np.arctan2(desired[..., 1], desired[..., 0]) - yaw[:, None]
+    error = (error + np.pi) % (2 * np.pi) - np.pi
+    lookahead = np.maximum(ctl.lookahead_min, ctl.lookahead_time * np.abs(speed))[:, None]
+    steer = np.clip(np.arctan(2 * car.wheelbase * np.sin(error) / lookahead), -car.max_steer, car.max_steer)
+    backing = np.cos(error) < ctl.reverse_below  # the controller would back up (a K-turn) ...
+    steer = np.where(backing, -np.copysign(car.max_steer, error), steer)
+    curvature = np.sin(np.arctan(0.5 * np.tan(steer))) / lr  # 1/m of the centre's path
+    v = np.abs(speed)[:, None]
+    stop = v * cfg.car_reaction + v ** 2 / (2 * cfg.car_decel) + 0.25
+    travel = np.where(backing | (speed[:, None] < -0.05), -stop, stop)  # ... and then sweeps backward
+    s = travel[..., None] * np.linspace(0.0, 1.0, cfg.sweep_samples)  # (N, K, S) arc length
+    k = curvature[..., None]
+    turn = k * s
+    small = np.abs(k) < 1e-6
+    safe_k = np.where(small, 1.0, k)
+    cx = np.where(small, s, np.sin(turn) / safe_k)
+    cy = np.where(small, 0.0, (1.0 - np.cos(turn)) / safe_k)
+    valid = ranges < spec.range_max - 1e-6
+    far = 1e6  # m: where beams with no return are put, beyond any sweep
+    px = np.where(valid, ranges * np.cos(spec.angles), far)[:, None, None, :]  # (N, 1, 1, B) body frame
+    py = np.where(valid, ranges * np.sin(spec.angles), far)[:, None, None, :]
+    dx, dy = px - cx[..., None], py - cy[..., None]
+    c, sn = np.cos(turn)[..., None], np.sin(turn)[..., None]
+    along, across = c * dx + sn * dy, -sn * dx + c * dy
+    gap = np.maximum(np.abs(along) - car.length / 2, np.abs(across) - car.width / 2)  # (N, K, S, B)
+    gap = gap.min(axis=3)  # (N, K, S) nearest return per pose
+    now = gap[..., :1]
+    return ((gap >= cfg.car_margin) | (gap >= now - 1e-6)).all(axis=2)

@@ -56,6 +56,11 @@ def register(sub) -> None:
     t.add_argument("--spawn-yaw-noise", type=degrees, default=20.0,
                    help="deg, episodes start heading along the bearing + U(-x, x): 90 includes arriving "
                         "at a turn straight on, as a robot does from the previous plan step")
+    t.add_argument("--agent", choices=("disk", "car"), default="disk",
+                   help="the robot trained: the 0.3 m double-integrator disk, or the car (kinematic bicycle "
+                        "behind the tracking controller, 3.8 x 1.7 m box; semnav.sim.car)")
+    t.add_argument("--init-from", default=None, metavar="POLICY",
+                   help="start from this policy folder's actor (e.g. the disk's policy, to fine-tune for the car)")
     t.add_argument("--export", default=None, help="after training, export the policy into this folder")
     t.set_defaults(func=_train)
 
@@ -74,6 +79,8 @@ def register(sub) -> None:
                    help="C_t the policy observes (success is always judged on the truth)")
     e.add_argument("--moving-agents", type=int_in(0, MAX_AGENTS), default=0,
                    help=f"pedestrians walking each evaluation world's roads, 0 to {MAX_AGENTS}")
+    e.add_argument("--agent", choices=("policy", "disk", "car"), default="policy",
+                   help="the robot evaluated: the one the policy was trained for (default), the disk, or the car")
     e.add_argument("--json", action="store_true", help="print one JSON object")
     e.set_defaults(func=_eval)
 
@@ -103,13 +110,19 @@ def register(sub) -> None:
 def _train(args: argparse.Namespace) -> int:
     from semnav.policy.dgppo import DGPPOConfig, train
     from semnav.policy.env import EnvConfig
+    from semnav.policy.inference import TransitionPolicy
+    from semnav.sim.car import CarConfig
 
+    init = TransitionPolicy.load_any(args.init_from) if args.init_from else None
+    if init is not None and init.landmark != args.landmark:
+        raise ConfigError(f"--init-from {args.init_from} is a {init.landmark} policy, not {args.landmark}")
     cfg = DGPPOConfig(iterations=args.iterations, n_envs=args.envs, n_steps=args.steps, seed=args.seed,
-                      minutes=args.minutes, torch_threads=args.threads,
+                      minutes=args.minutes, torch_threads=args.threads, init_from=args.init_from,
                       env=EnvConfig(landmark=args.landmark, label_noise=args.label_noise,
                                     bearing_noise_deg=args.bearing_noise, observed_labels=args.observed_labels,
                                     moving_agents=args.moving_agents, spawn_speed_max=args.spawn_speed,
-                                    spawn_yaw_noise_deg=args.spawn_yaw_noise))
+                                    spawn_yaw_noise_deg=args.spawn_yaw_noise,
+                                    car=CarConfig() if args.agent == "car" else None))
     command = "semnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     if args.resume and not (Path(args.out) / "checkpoint" / "state.json").is_file():
         raise ConfigError(f"--resume: {args.out} holds no checkpoint (checkpoint/state.json) to continue from; "
@@ -119,7 +132,7 @@ def _train(args: argparse.Namespace) -> int:
     Path(args.out).mkdir(parents=True, exist_ok=True)
     with (Path(args.out) / "command.txt").open("a") as f:  # the first line trained it; later ones resumed it
         f.write(command + "\n")
-    trainer = train(cfg, args.out, resume=args.resume)
+    trainer = train(cfg, args.out, resume=args.resume, init_actor=init.actor.state_dict() if init else None)
     print(json.dumps({"iteration": trainer.iteration, "env_steps": trainer.env_steps,
                       "wall_s": round(trainer.wall, 1), "out": str(args.out)}))
     if args.export:
@@ -136,6 +149,10 @@ def _eval(args: argparse.Namespace) -> int:
 
     policy = TransitionPolicy.load_any(args.policy) if args.policy else TransitionPolicy.load_default(args.landmark)
     overrides = {"observed_labels": args.observed_labels, "moving_agents": args.moving_agents}
+    if args.agent != "policy":
+        from semnav.sim.car import CarConfig
+
+        overrides["car"] = CarConfig() if args.agent == "car" else None
     if args.transitions:
         try:
             pairs = tuple((behaviour_id(a), behaviour_id(b)) for a, b in (t.split(":") for t in args.transitions))

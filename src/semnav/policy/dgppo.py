@@ -72,6 +72,7 @@ class DGPPOConfig:
     seed: int = 0  # seeds worlds, spawns, noise and network initialisation
     torch_threads: int = 1  # CPU threads for torch (the machine is shared)
     minutes: float | None = None  # wall-clock budget; training stops at the first segment end past it
+    init_from: str | None = None  # policy folder whose actor starts the run (fine-tuning); None = random
     env: EnvConfig = field(default_factory=EnvConfig)
 
     def __post_init__(self) -> None:
@@ -89,10 +90,12 @@ class DGPPOConfig:
     def from_dict(d: dict) -> DGPPOConfig:
         from semnav.policy.tasks import TaskConfig
         from semnav.sensors.scan import ScanSpec
+        from semnav.sim.car import CarConfig
         from semnav.sim.dynamics import RobotConfig
 
         e = dict(d["env"])
         e["robot"], e["spec"], e["tasks"] = RobotConfig(**e["robot"]), ScanSpec(**e["spec"]), TaskConfig(**e["tasks"])
+        e["car"] = CarConfig(**e["car"]) if e.get("car") else None
         if e.get("transitions") is not None:
             e["transitions"] = tuple(tuple(p) for p in e["transitions"])
         top = {f.name: d[f.name] for f in fields(DGPPOConfig) if f.name in d and f.name != "env"}
@@ -346,9 +349,14 @@ def _flat(x: np.ndarray) -> torch.Tensor:
     return torch.as_tensor(x.reshape(-1, *x.shape[2:]), dtype=torch.float32)
 
 
-def train(cfg: DGPPOConfig, out: str | Path, resume: bool = False, progress: bool = True) -> Trainer:
-    """Train (or resume) into `out`; returns the trainer, whose actor is the policy."""
+def train(cfg: DGPPOConfig, out: str | Path, resume: bool = False, progress: bool = True,
+          init_actor: dict[str, torch.Tensor] | None = None) -> Trainer:
+    """Train (or resume) into `out`; returns the trainer, whose actor is the policy.
+    `init_actor`: the actor's starting weights (state dict) for a new run, e.g. the policy
+    of another agent to fine-tune (`cfg.init_from` names where they came from)."""
     os.makedirs(out, exist_ok=True)
     trainer = Trainer(cfg, out, progress)
+    if init_actor is not None and not (resume and (Path(out) / "checkpoint" / "state.json").is_file()):
+        trainer.actor.load_state_dict(init_actor)
     trainer.train(resume=resume)
     return trainer

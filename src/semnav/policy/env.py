@@ -14,8 +14,9 @@ until C_g is first reached (b the unit true bearing), B_goal once on entering C_
 step in C_g, P_wrong on each entry into a behaviour that is neither C_s nor C_g, and
 P_vel = w_vel * |v|^2 / speed_max^2 inside C_g.
 
-Cost h (DGPPO section 2 of /tmp notes; positive = unsafe): from the closest LiDAR return d,
-h_raw = (radius + safety_margin - d) / cost_scale, shifted by -0.5 (safe) or +0.5 (unsafe) and
+Cost h (DGPPO section 2 of /tmp notes; positive = unsafe): from the smallest clearance d
+between a LiDAR return and the robot's footprint (the disk's radius, or the car's box along
+that beam), h_raw = (safety_margin - d) / cost_scale, shifted by -0.5 (safe) or +0.5 (unsafe) and
 clipped to [-1, 1]; a collided or in-water state has h = 1.
 
 Episode end: *terminated* on success (ground-truth C_g held for `hold_steps`) or when unsafe
@@ -36,6 +37,7 @@ from semnav.policy.observation import body_to_world, build_observation, obs_dim
 from semnav.policy.tasks import Task, TaskConfig, landmark_transitions, pose_tasks
 from semnav.sensors.scan import ScanSpec
 from semnav.sim.batch import BatchSim
+from semnav.sim.car import CarConfig, body_extent
 from semnav.sim.dynamics import RobotConfig
 from semnav.vocabulary import N_BEHAVIOURS
 from semnav.world.clutter import DynamicAgents, make_dynamic_agents, with_static_clutter
@@ -70,8 +72,10 @@ class EnvConfig:
     safety_margin: float = 0.2  # m beyond the robot radius where the cost turns positive
     cost_scale: float = 2.0  # m over which the cost rises from -1 to the boundary
     robot: RobotConfig = field(default_factory=RobotConfig)
+    car: CarConfig | None = None  # the agent: None for the disk robot (`robot`), else this car
     spec: ScanSpec = field(default_factory=ScanSpec)
     tasks: TaskConfig = field(default_factory=TaskConfig)
+    spawn_tries: int = 20  # spawn points tried per reset until the car's box touches nothing
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.label_noise <= 1.0:
@@ -85,6 +89,21 @@ class EnvConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @property
+    def agent(self) -> str:
+        return "disk" if self.car is None else "car"
+
+    @property
+    def speed_max(self) -> float:
+        """m/s, the agent's top speed (the observation's velocity scale)."""
+        return self.robot.speed_max if self.car is None else self.car.speed_max
+
+    def footprint_extent(self) -> np.ndarray:
+        """(n_beams,) m from the LiDAR (the agent's centre) to the footprint's edge along each beam."""
+        if self.car is None:
+            return np.full(self.spec.n_beams, self.robot.radius)
+        return body_extent(self.spec.angles, self.car.length / 2, self.car.width / 2)
 
 
 @dataclass
@@ -159,7 +178,8 @@ class TransitionVecEnv:
         self.episode_specs = episode_specs
         self.world_of = np.arange(n_envs) % len(posed) if world_of is None else np.asarray(world_of, np.int64)
         self.sim = BatchSim([p.world for p in posed], self.world_of, cfg.robot, cfg.spec,
-                            dynamic=[p.dynamic for p in posed])
+                            dynamic=[p.dynamic for p in posed], car=cfg.car)
+        self._extent = cfg.footprint_extent()
         self.obs_dim = obs_dim(cfg.spec)
         n = n_envs
         self.start = np.zeros(n, np.int64)
@@ -198,11 +218,14 @@ class TransitionVecEnv:
             self.goal_area[i] = task.goal_area
             self.bearing_true[i] = task.bearing
             self.bearing_obs[i] = task.bearing + err
-            pos = task.spawns[self.rng.integers(len(task.spawns))]
-            yaw = task.bearing + np.deg2rad(self.rng.uniform(-cfg.spawn_yaw_noise_deg, cfg.spawn_yaw_noise_deg))
-            self.sim.reset_robots(np.array([i]), pos[None], np.array([yaw]))
-            speed = self.rng.uniform(0.0, cfg.spawn_speed_max)
-            self.sim.vel[i] = speed * np.array([np.cos(yaw), np.sin(yaw)])
+            # The spawns have room for the disk; a car's box is tried at a few of them.
+            for _ in range(1 if cfg.car is None else cfg.spawn_tries):
+                pos = task.spawns[self.rng.integers(len(task.spawns))]
+                yaw = task.bearing + np.deg2rad(self.rng.uniform(-cfg.spawn_yaw_noise_deg, cfg.spawn_yaw_noise_deg))
+                self.sim.reset_robots(np.array([i]), pos[None], np.array([yaw]))
+                if cfg.car is None or not self.sim.touching(np.array([i]))[0]:
+                    break
+            self.sim.launch(np.array([i]), self.rng.uniform(0.0, cfg.spawn_speed_max))
         self.reached[idx] = False
         self.hold[idx] = 0
         self.steps[idx] = 0
@@ -225,13 +248,13 @@ class TransitionVecEnv:
 
     def _observe(self, step) -> np.ndarray:
         return build_observation(step.scan, self.sim.vel, self.sim.yaw, self._labels(step), self.start,
-                                 self.goal, self.bearing_obs, self.cfg.spec, self.cfg.robot.speed_max)
+                                 self.goal, self.bearing_obs, self.cfg.spec, self.cfg.speed_max)
 
     def _cost(self, step) -> np.ndarray:
         """h(x) of DGPPO with a +-0.5 margin and clip to [-1, 1] (notes section 2)."""
         cfg = self.cfg
-        d = step.scan.min(axis=1)
-        raw = (cfg.robot.radius + cfg.safety_margin - d) / cfg.cost_scale
+        d = (step.scan - self._extent).min(axis=1)
+        raw = (cfg.safety_margin - d) / cfg.cost_scale
         h = np.clip(np.where(raw <= 0.0, raw - 0.5, raw + 0.5), -1.0, 1.0)
         return np.where(step.collided | step.in_hazard, 1.0, h)
 
@@ -248,7 +271,7 @@ class TransitionVecEnv:
         self.steps += 1
         gt = step.behaviour
         vel = self.sim.vel
-        vmax = cfg.robot.speed_max
+        vmax = cfg.speed_max
         in_goal = (gt == self.goal) & self._in_goal_area()
         first = in_goal & ~self.reached
         b = np.stack([np.cos(self.bearing_true), np.sin(self.bearing_true)], axis=1)

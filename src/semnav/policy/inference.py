@@ -104,7 +104,7 @@ class TransitionPolicy:
         scan (N, n_beams) m (sanitised, ScanSpec of the manifest); velocity (N, 2) m/s world
         frame; yaw (N,) rad; current/start/goal (N,) behaviour ids; bearing (N,) rad world frame."""
         obs = build_observation(scan, velocity, yaw, current, start, goal, bearing, self.spec,
-                                self.env_cfg.robot.speed_max)
+                                self.env_cfg.speed_max)
         return body_to_world(self.act_body(obs) * self.env_cfg.robot.accel_max, yaw).astype(np.float32)
 
     def act_body(self, obs: np.ndarray) -> np.ndarray:

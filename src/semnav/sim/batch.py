@@ -1,5 +1,10 @@
-"""The vectorised batch simulator: N double-integrator robots with 2D LiDAR, each in one
-of several worlds, with collision, hazard and ground-truth behaviour at every step.
+"""The vectorised batch simulator: N robots with 2D LiDAR, each in one of several worlds,
+with collision, hazard and ground-truth behaviour at every step.
+
+The robots are one of two agents: the double-integrator disk (`RobotConfig`), or the car
+(`CarConfig`: a kinematic bicycle behind the tracking controller that turns the
+world-frame accelerations into steering and throttle, with a rectangle footprint and the
+LiDAR above its centre, as in the 3D simulator). Both take the same accelerations.
 
 The simulator knows nothing of learning: it takes accelerations and returns what the
 robots sense (scan, velocity, yaw) and what is true (behaviour, collision, hazard).
@@ -13,6 +18,7 @@ import numpy as np
 
 from semnav.sensors.raycast import RayCaster
 from semnav.sensors.scan import ScanSpec
+from semnav.sim.car import CarConfig, CarFleet, ControllerConfig
 from semnav.sim.dynamics import RobotConfig, step_double_integrator
 from semnav.sim.labeller import GroundTruthLabeller
 from semnav.world.clutter import DynamicAgents
@@ -25,19 +31,24 @@ class SimStep:
 
     scan: np.ndarray  # (N, n_beams) m
     behaviour: np.ndarray  # (N,) ground-truth vocabulary id
-    collided: np.ndarray  # (N,) bool: disk touched an obstacle or a moving agent
-    in_hazard: np.ndarray  # (N,) bool: disk touched water
+    collided: np.ndarray  # (N,) bool: footprint touched an obstacle or a moving agent
+    in_hazard: np.ndarray  # (N,) bool: footprint touched water
+
+
+OUTLINE_SPACING = 0.2  # m between the car footprint's edge points checked for contact
 
 
 class BatchSim:
     """N robots; robot i lives in `worlds[world_of[i]]`.
 
     Call `reset(pos, yaw)` then `step(accel)`; positions, velocities and yaws are the
-    public arrays `pos`, `vel`, `yaw`. Robots keep moving after a collision: the caller
-    decides whether to reset them (`reset_robots`)."""
+    public arrays `pos`, `vel`, `yaw` (read them, set them through `reset`, `reset_robots`
+    and `launch`). Robots keep moving after a collision: the caller decides whether to
+    reset them (`reset_robots`). With `car`, every robot is that car (`CarFleet`)."""
 
     def __init__(self, worlds: list[World], world_of: np.ndarray, robot: RobotConfig = RobotConfig(),
-                 spec: ScanSpec = ScanSpec(), dynamic: list[DynamicAgents | None] | None = None) -> None:
+                 spec: ScanSpec = ScanSpec(), dynamic: list[DynamicAgents | None] | None = None,
+                 car: CarConfig | None = None, controller: ControllerConfig = ControllerConfig()) -> None:
         self.worlds = list(worlds)
         self.world_of = np.asarray(world_of, dtype=np.int64)
         if self.world_of.min(initial=0) < 0 or self.world_of.max(initial=0) >= len(self.worlds):
@@ -48,10 +59,19 @@ class BatchSim:
         self.dynamic = dynamic or [None] * len(self.worlds)
         self._groups = [np.flatnonzero(self.world_of == k) for k in range(len(self.worlds))]
         n = len(self.world_of)
+        self.fleet = CarFleet(n, car, controller) if car is not None else None
         self.pos = np.zeros((n, 2))
         self.vel = np.zeros((n, 2))
         self.yaw = np.zeros(n)
         self.t = 0.0
+
+    @property
+    def dt(self) -> float:
+        return self.fleet.car.dt if self.fleet is not None else self.robot.dt
+
+    @property
+    def speed_max(self) -> float:
+        return self.fleet.car.speed_max if self.fleet is not None else self.robot.speed_max
 
     @property
     def n(self) -> int:
@@ -61,6 +81,10 @@ class BatchSim:
         self.pos = np.array(pos, dtype=np.float64).reshape(self.n, 2)
         self.yaw = np.array(yaw, dtype=np.float64).reshape(self.n)
         self.vel = np.zeros((self.n, 2)) if vel is None else np.array(vel, dtype=np.float64).reshape(self.n, 2)
+        if self.fleet is not None:
+            speed = (self.vel * np.column_stack([np.cos(self.yaw), np.sin(self.yaw)])).sum(axis=1)
+            self.fleet.place(np.arange(self.n), self.pos, self.yaw, speed)
+            self._read_fleet()
         self.t = 0.0
         return self.sense()
 
@@ -68,11 +92,44 @@ class BatchSim:
         self.pos[idx] = pos
         self.yaw[idx] = yaw
         self.vel[idx] = 0.0
+        if self.fleet is not None:
+            self.fleet.place(idx, self.pos[idx], self.yaw[idx])
+
+    def launch(self, idx: np.ndarray, speed: np.ndarray | float) -> None:
+        """Set robots `idx` moving along their heading at `speed` (m/s)."""
+        idx = np.atleast_1d(idx)
+        if self.fleet is not None:
+            self.fleet.place(idx, self.pos[idx], self.yaw[idx], speed)
+            self._read_fleet()
+        else:
+            heading = np.column_stack([np.cos(self.yaw[idx]), np.sin(self.yaw[idx])])
+            self.vel[idx] = np.reshape(speed, (-1, 1)) * heading
 
     def step(self, accel: np.ndarray) -> SimStep:
-        self.pos, self.vel, self.yaw = step_double_integrator(self.pos, self.vel, self.yaw, accel, self.robot)
-        self.t += self.robot.dt
+        if self.fleet is not None:
+            self.fleet.step(accel)
+            self._read_fleet()
+        else:
+            self.pos, self.vel, self.yaw = step_double_integrator(self.pos, self.vel, self.yaw, accel, self.robot)
+        self.t += self.dt
         return self.sense()
+
+    def touching(self, idx: np.ndarray) -> np.ndarray:
+        """(len(idx),) whether robots `idx` touch an obstacle, a moving agent or water now."""
+        idx = np.atleast_1d(np.asarray(idx, dtype=np.int64))
+        out = np.zeros(len(idx), dtype=bool)
+        for k in np.unique(self.world_of[idx]):
+            mine = self.world_of[idx] == k
+            disks = self.dynamic[k].disks(self.t) if self.dynamic[k] is not None else None
+            if self.fleet is None:
+                hit, wet = self._disk_contacts(k, self.pos[idx[mine]], disks)
+            else:
+                hit, wet = self._car_contacts(k, idx[mine], disks)
+            out[mine] = hit | wet
+        return out
+
+    def _read_fleet(self) -> None:
+        self.pos, self.vel, self.yaw = self.fleet.pos, self.fleet.velocity(), self.fleet.yaw.copy()
 
     def sense(self) -> SimStep:
         n = self.n
@@ -87,10 +144,32 @@ class BatchSim:
             p = self.pos[idx]
             scan[idx] = self.casters[k].scan(p, self.yaw[idx], disks)
             behaviour[idx] = self.labellers[k](p, self.yaw[idx])
-            hit = self.casters[k].min_distance(p) < self.robot.radius
-            if disks is not None and len(disks):
-                gap = np.linalg.norm(p[:, None, :] - disks[None, :, :2], axis=2) - disks[None, :, 2]
-                hit |= (gap < self.robot.radius).any(axis=1)
-            collided[idx] = hit
-            hazard[idx] = self.worlds[k].in_hazard(p, self.robot.radius)
+            if self.fleet is None:
+                collided[idx], hazard[idx] = self._disk_contacts(k, p, disks)
+            else:
+                collided[idx], hazard[idx] = self._car_contacts(k, idx, disks)
         return SimStep(scan, behaviour, collided, hazard)
+
+    def _disk_contacts(self, k: int, p: np.ndarray, disks: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        hit = self.casters[k].min_distance(p) < self.robot.radius
+        if disks is not None and len(disks):
+            gap = np.linalg.norm(p[:, None, :] - disks[None, :, :2], axis=2) - disks[None, :, 2]
+            hit |= (gap < self.robot.radius).any(axis=1)
+        return hit, self.worlds[k].in_hazard(p, self.robot.radius)
+
+    def _car_contacts(self, k: int, idx: np.ndarray, disks: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The rectangle footprint: its edge within OUTLINE_SPACING / 2 of a wall (so no
+        wall crosses it unseen), a moving agent's disk overlapping the box, or an edge
+        point over water."""
+        edge = self.fleet.outline(OUTLINE_SPACING)[idx]  # (K, P, 2)
+        flat = edge.reshape(-1, 2)
+        hit = (self.casters[k].min_distance(flat) < OUTLINE_SPACING / 2).reshape(edge.shape[:2]).any(axis=1)
+        if disks is not None and len(disks):
+            c, s = np.cos(self.yaw[idx])[:, None], np.sin(self.yaw[idx])[:, None]
+            d = disks[None, :, :2] - self.pos[idx][:, None, :]
+            along, across = c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]
+            car = self.fleet.car
+            out = np.hypot(np.maximum(np.abs(along) - car.length / 2, 0.0), np.maximum(np.abs(across) - car.width / 2, 0.0))
+            hit |= (out < disks[None, :, 2]).any(axis=1)
+        wet = self.worlds[k].in_hazard(flat).reshape(edge.shape[:2]).any(axis=1)
+        return hit, wet

@@ -115,7 +115,8 @@ class ControllerConfig:
     max_lead: float = 1.0  # m/s, most the desired velocity may run ahead of the measured one
     lookahead_time: float = 1.5  # s, pure pursuit lookahead = max(lookahead_min, time * |v|)
     lookahead_min: float = 2.5  # m
-    speed_gain: float = 1.5  # 1/s, longitudinal acceleration per m/s of speed error
+    speed_gain: float = 1.5  # 1/s, longitudinal acceleration per m/s of speed error when speeding up
+    brake_gain: float = 3.0  # 1/s, the same when slowing down (the brakes are stronger than the throttle)
     stop_speed: float = 0.05  # m/s, desired speeds below this mean stand still
     reverse_below: float = -0.5  # cos(heading error) below which the car backs up (error > 120 deg)
     forward_above: float = 0.0  # cos(heading error) above which a reversing car drives forward again
@@ -148,7 +149,9 @@ class TrackingController:
         if speed > self.car.speed_max:
             desired *= self.car.speed_max / speed
         lead = desired - measured
-        if np.linalg.norm(lead) > self.cfg.max_lead:
+        # Anti-windup on speeding up only: a desired velocity far below the measured one
+        # is a request to brake, which the brakes can follow at once.
+        if np.linalg.norm(lead) > self.cfg.max_lead and np.linalg.norm(desired) > np.linalg.norm(measured):
             desired = measured + lead * (self.cfg.max_lead / np.linalg.norm(lead))
         self.desired = desired
         return self.track(desired, state)
@@ -157,7 +160,7 @@ class TrackingController:
         """Steering and acceleration that bring the car's velocity toward `desired` (2,)."""
         speed = float(np.linalg.norm(desired))
         if speed < self.cfg.stop_speed:
-            return state.steer, self.cfg.speed_gain * (0.0 - state.speed)
+            return state.steer, self._longitudinal(0.0, state.speed)
         error = math.atan2(desired[1], desired[0]) - state.yaw
         error = (error + math.pi) % (2 * math.pi) - math.pi
         cos_e = math.cos(error)
@@ -176,8 +179,12 @@ class TrackingController:
             # Slow down for sharp turns: the speed along the desired direction that a car
             # heading this way can deliver, but never below a crawl that lets it turn.
             target = speed * max(cos_e, 0.25)
-        accel = self.cfg.speed_gain * (target - state.speed)
-        return float(np.clip(steer, -self.car.max_steer, self.car.max_steer)), float(accel)
+        return float(np.clip(steer, -self.car.max_steer, self.car.max_steer)), self._longitudinal(target, state.speed)
+
+    def _longitudinal(self, target: float, speed: float) -> float:
+        """m/s^2 toward the target speed: the brake gain where that means slowing down."""
+        slowing = abs(target) < abs(speed) or target * speed < 0
+        return (self.cfg.brake_gain if slowing else self.cfg.speed_gain) * (target - speed)
 
 
 def wheel_points(state: CarState, cfg: CarConfig) -> np.ndarray:
@@ -196,3 +203,126 @@ def footprint(state: CarState, cfg: CarConfig) -> np.ndarray:
     left = np.array([-s, c]) * cfg.width / 2
     p = np.array([state.x, state.y])
     return np.array([p + f + left, p - f + left, p - f - left, p + f - left])
+
+
+def body_extent(angles: np.ndarray, half_length: float, half_width: float) -> np.ndarray:
+    """Distance (m) from the centre of a box of half-length and half-width to its edge along
+    each body-frame angle (rad, 0 = forward)."""
+    with np.errstate(divide="ignore"):
+        return np.minimum(half_length / np.abs(np.cos(angles)), half_width / np.abs(np.sin(angles)))
+
+
+def outline_points(cfg: CarConfig, spacing: float = 0.2) -> np.ndarray:
+    """(P, 2) body-frame points round the footprint's edge, at most `spacing` m apart: a
+    wall that crosses the edge passes within spacing / 2 of one of them."""
+    hl, hw = cfg.length / 2, cfg.width / 2
+    nx = int(np.ceil(cfg.length / spacing))
+    ny = int(np.ceil(cfg.width / spacing))
+    xs = np.linspace(-hl, hl, nx + 1)
+    ys = np.linspace(-hw, hw, ny + 1)[1:-1]
+    return np.concatenate([np.column_stack([xs, np.full_like(xs, hw)]), np.column_stack([xs, np.full_like(xs, -hw)]),
+                           np.column_stack([np.full_like(ys, hl), ys]), np.column_stack([np.full_like(ys, -hl), ys])])
+
+
+class CarFleet:
+    """N cars, each a kinematic bicycle driven by its own tracking controller, stepped
+    together: the vectorised form of `step_bicycle` and `TrackingController` (which stay
+    as the plain reference; tests hold the two to the same trajectories).
+
+    Public arrays, one row per car: `x`, `y`, `yaw` (rad), `speed` (m/s, signed along the
+    direction of travel), `steer` (rad), and the controllers' `desired` velocity (N, 2)
+    and `reversing` gear."""
+
+    def __init__(self, n: int, car: CarConfig = CarConfig(), controller: ControllerConfig = ControllerConfig()) -> None:
+        self.car, self.cfg = car, controller
+        self.x, self.y, self.yaw = np.zeros(n), np.zeros(n), np.zeros(n)
+        self.speed, self.steer = np.zeros(n), np.zeros(n)
+        self.desired = np.zeros((n, 2))
+        self.reversing = np.zeros(n, dtype=bool)
+
+    @property
+    def n(self) -> int:
+        return len(self.x)
+
+    def place(self, idx: np.ndarray, pos: np.ndarray, yaw: np.ndarray, speed: np.ndarray | float = 0.0) -> None:
+        """Put cars `idx` at `pos` (K, 2) heading `yaw` (K,), rolling straight ahead at `speed`."""
+        self.x[idx], self.y[idx] = np.asarray(pos, float).reshape(-1, 2).T
+        self.yaw[idx] = yaw
+        self.speed[idx] = np.clip(speed, -self.car.reverse_max, self.car.speed_max)
+        self.steer[idx] = 0.0
+        self.desired[idx] = self.velocity()[idx]
+        self.reversing[idx] = False
+
+    @property
+    def pos(self) -> np.ndarray:
+        return np.column_stack([self.x, self.y])
+
+    def velocity(self) -> np.ndarray:
+        """(N, 2) world-frame velocity of the centres (m/s)."""
+        course = self.yaw + np.arctan(0.5 * np.tan(self.steer))
+        return self.speed[:, None] * np.column_stack([np.cos(course), np.sin(course)])
+
+    def step(self, accel: np.ndarray) -> None:
+        """One control period for every car toward world-frame accelerations `accel` (N, 2)."""
+        steer, a_long = self._command(np.asarray(accel, float).reshape(self.n, 2))
+        self._integrate(steer, a_long)
+
+    def _command(self, accel: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cfg, car = self.cfg, self.car
+        a = np.clip(np.nan_to_num(accel), -cfg.accel_max, cfg.accel_max)
+        measured = self.velocity()
+        desired = self.desired + a * car.dt
+        speed = np.linalg.norm(desired, axis=1)
+        desired *= np.minimum(1.0, car.speed_max / np.maximum(speed, 1e-12))[:, None]
+        lead = desired - measured
+        lead_norm = np.linalg.norm(lead, axis=1)
+        cap = (lead_norm > cfg.max_lead) & (np.linalg.norm(desired, axis=1) > np.linalg.norm(measured, axis=1))
+        desired = np.where(cap[:, None], measured + lead * (cfg.max_lead / np.maximum(lead_norm, 1e-12))[:, None],
+                           desired)
+        self.desired = desired
+        return self._track(desired)
+
+    def _track(self, desired: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cfg, car = self.cfg, self.car
+        speed = np.linalg.norm(desired, axis=1)
+        standing = speed < cfg.stop_speed
+        error = np.arctan2(desired[:, 1], desired[:, 0]) - self.yaw
+        error = (error + np.pi) % (2 * np.pi) - np.pi
+        cos_e = np.cos(error)
+        switched = np.where(self.reversing, cos_e <= cfg.forward_above, cos_e < cfg.reverse_below)
+        self.reversing = np.where(standing, self.reversing, switched)  # a standing car keeps its gear
+        lookahead = np.maximum(cfg.lookahead_min, cfg.lookahead_time * np.abs(self.speed))
+        steer = np.where(self.reversing, -np.copysign(car.max_steer, error),
+                         np.arctan(2 * car.wheelbase * np.sin(error) / lookahead))
+        target = np.where(self.reversing, -np.minimum(car.reverse_max, np.maximum(cfg.reverse_speed, 0.5 * speed)),
+                          speed * np.maximum(cos_e, 0.25))
+        steer = np.where(standing, self.steer, steer)
+        target = np.where(standing, 0.0, target)
+        slowing = (np.abs(target) < np.abs(self.speed)) | (target * self.speed < 0)
+        a_long = np.where(slowing, cfg.brake_gain, cfg.speed_gain) * (target - self.speed)
+        return np.clip(steer, -car.max_steer, car.max_steer), a_long
+
+    def _integrate(self, steer_cmd: np.ndarray, accel_cmd: np.ndarray) -> None:
+        car = self.car
+        h = car.dt / car.substeps
+        target = np.clip(steer_cmd, -car.max_steer, car.max_steer)
+        a = np.clip(accel_cmd, -car.brake_max, car.accel_max)
+        lr = car.wheelbase / 2
+        x, y, yaw, v, delta = self.x, self.y, self.yaw, self.speed, self.steer
+        for _ in range(car.substeps):
+            delta = delta + np.clip(target - delta, -car.steer_rate * h, car.steer_rate * h)
+            v_new = np.clip(v + a * h, -car.reverse_max, car.speed_max)
+            v = np.where((v != 0.0) & (v_new * v < 0.0), 0.0, v_new)
+            beta = np.arctan(lr / car.wheelbase * np.tan(delta))
+            x = x + v * np.cos(yaw + beta) * h
+            y = y + v * np.sin(yaw + beta) * h
+            yaw = yaw + v / lr * np.sin(beta) * h
+        self.x, self.y, self.speed, self.steer = x, y, v, delta
+        self.yaw = (yaw + np.pi) % (2 * np.pi) - np.pi
+
+    def outline(self, spacing: float = 0.2) -> np.ndarray:
+        """(N, P, 2) world-frame points round each car's footprint edge (see `outline_points`)."""
+        body = outline_points(self.car, spacing)
+        c, s = np.cos(self.yaw)[:, None], np.sin(self.yaw)[:, None]
+        return np.stack([self.x[:, None] + c * body[:, 0] - s * body[:, 1],
+                         self.y[:, None] + s * body[:, 0] + c * body[:, 1]], axis=2)
