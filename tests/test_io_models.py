@@ -50,7 +50,8 @@ class FixedClassifier:
     def predict(self, scans):
         from types import SimpleNamespace
 
-        return SimpleNamespace(label=self.labels[: len(scans)], confidence=np.ones(len(scans)))
+        return SimpleNamespace(label=self.labels[: len(scans)], confidence=np.ones(len(scans)),
+                               noise=np.zeros(len(scans), bool))
 
 
 def test_smoother_restarts_at_a_respawn():

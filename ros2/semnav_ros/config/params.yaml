@@ -27,7 +27,7 @@ semnav:
     # --- scan conversion
     min_height: -0.3  # m, lowest point kept (relative to the sensor, levelled), point clouds only
     max_height: 1.0  # m, highest point kept, point clouds only
-    range_min: 0.1  # m, closest point kept (point clouds): blind zone, (0, 0, 0) no-return points
+    range_min: 0.1  # m, closest return kept (LaserScan and point clouds alike): blind zone, (0, 0, 0) points
     # --- models and plan
     model: ""  # perception: "" the shipped model, a model folder, or a classifier.onnx file
     warmup_steps: 3  # navigator steps per landmark policy run at start-up (0: no warm-up)

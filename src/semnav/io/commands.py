@@ -12,9 +12,10 @@ import numpy as np
 from semnav.artifacts import atomic_path, check_writable
 from semnav.cliutil import finite_float, int_in
 from semnav.errors import SemnavError
+from semnav.io.laserscan import FRAGMENT_WINDOW
 
 DATA_FORMAT = "semnav-scans/1"  # the format `semnav collect` writes; ingest writes the same arrays
-RANGE_MIN = 0.1  # m, closest point cloud return kept by ingest
+RANGE_MIN = 0.1  # m, closest return kept by ingest (LaserScan and point clouds alike)
 RANGE_MIN_WHY = "inside the MID-360's and the HDL-64's blind zones, and drops the (0, 0, 0) no-return points"
 MAX_ROBOT = 1_000_000  # robot ids in a recording
 MAX_STEPS = 10_000_000  # steps replayed or exported
@@ -40,11 +41,25 @@ def register(sub) -> None:
     bag.add_argument("--odom-topic", help="nav_msgs/Odometry topic for pose and velocity (else NaN)")
     bag.add_argument("--out", required=True, metavar="FILE.npz", help="output file")
     bag.add_argument("--min-height", type=finite_float, metavar="M",
-                     help="lowest point kept, m in the sensor frame (required for point clouds)")
+                     help="lowest point kept, m above the sensor along the robot's z axis (the sensor frame's for "
+                          "an upright one; required for point clouds)")
     bag.add_argument("--max-height", type=finite_float, metavar="M",
-                     help="highest point kept, m in the sensor frame (required for point clouds)")
+                     help="highest point kept, m above the sensor along the robot's z axis (required for point "
+                          "clouds)")
     bag.add_argument("--range-min", type=finite_float, default=RANGE_MIN, metavar="M",
-                     help=f"closest point kept, m (point clouds; default {RANGE_MIN}: {RANGE_MIN_WHY})")
+                     help=f"closest return kept, m, LaserScan and point clouds alike (closer: invalid; default "
+                          f"{RANGE_MIN}: {RANGE_MIN_WHY})")
+    bag.add_argument("--fragment-window", type=finite_float, default=FRAGMENT_WINDOW, metavar="S",
+                     help=f"LaserScan messages whose sectors do not overlap, stamped within S s of the first, are "
+                          f"fragments of one turn, joined into one scan (default {FRAGMENT_WINDOW}; 0: every "
+                          f"message is a scan)")
+    bag.add_argument("--sensor-yaw", type=finite_float, metavar="RAD",
+                     help="the LiDAR's yaw on the robot, rad counter-clockwise from forward (default: from "
+                          "/tf_static, else 0); with --sensor-flip, overrides /tf_static")
+    bag.add_argument("--sensor-flip", action="store_const", const=True, default=None,
+                     help="the LiDAR is mounted upside down (default: from /tf_static, else upright)")
+    bag.add_argument("--base-frame", default="", metavar="FRAME",
+                     help="the robot's body frame in /tf_static (default: base_link, else base_footprint)")
     bag.add_argument("--odom-max-gap", type=finite_float, default=0.2, metavar="S",
                      help="farthest odometry may be from a scan, s, for it to get a pose (default 0.2)")
     bag.add_argument("--bag-time", action="store_true",
@@ -138,10 +153,15 @@ def run_ingest_rosbag(args) -> int:
         raise SemnavError(f"--odom-max-gap must be >= 0 s, got {args.odom_max_gap}")
     if args.rate < 0:
         raise SemnavError(f"--rate must be >= 0 Hz, got {args.rate}")
+    if args.range_min < 0:
+        raise SemnavError(f"--range-min must be >= 0 m, got {args.range_min}")
+    if args.fragment_window < 0:
+        raise SemnavError(f"--fragment-window must be >= 0 s, got {args.fragment_window}")
     spec = ScanSpec()
     cfg = BagIngestConfig(args.lidar_topic, args.odom_topic, args.odom_max_gap, args.min_height, args.max_height,
                           min_period=1.0 / args.rate if args.rate > 0 else 0.0, bag_time=args.bag_time,
-                          range_min=args.range_min)
+                          range_min=args.range_min, fragment_window=args.fragment_window,
+                          sensor_yaw=args.sensor_yaw, sensor_flip=args.sensor_flip, base_frame=args.base_frame)
     arrays, info = read_bag(args.bag, cfg, spec, progress=sys.stderr.isatty())
     manifest = {"format": DATA_FORMAT, "source": "rosbag", "bag": [str(b) for b in args.bag],
                 "ingest": cfg.to_dict(), "scan_spec": spec.to_dict(), "behaviour_labels": False, **info,
@@ -196,7 +216,7 @@ def live_smoothing() -> tuple[int, str]:
 
 
 def run_replay(args) -> int:
-    from semnav.io.replay import classify_run, draw_replay, load_run, run_breaks, summarise
+    from semnav.io.replay import NOISE_WARN_SHARE, classify_run, draw_replay, load_run, run_breaks, summarise
 
     out = args.out or str(Path(args.file).with_suffix("")) + ".replay.png"
     check_writable(out)
@@ -222,11 +242,15 @@ def run_replay(args) -> int:
         draw_replay(run, result, tmp, clf.spec.range_max, clf.spec.angles, title)
     summary["figure"] = out
     summary["smoother"] = {"window": smoother.window, "method": smoother.method}
+    if summary["noise_share"] > NOISE_WARN_SHARE:  # issue 16: say so when the model does not know the data
+        print(f"semnav: warning: {summary['noise_share']:.0%} of the scans lie outside every cluster the model "
+              f"learned (labels there are fallbacks; {summary['unknown_share']:.0%} unknown): the recording is "
+              f"unlike its training data", file=sys.stderr)
     if args.json:
         print(json.dumps(summary))
     else:
         print(f"wrote {out}: {summary['scans']} scans, {summary['segments']} segments")
-        for k in ("accuracy_smoothed", "accuracy_raw"):
+        for k in ("noise_share", "unknown_share", "accuracy_smoothed", "accuracy_raw"):
             if k in summary:
                 print(f"  {k:18s} {100 * summary[k]:5.1f}%")
     return 0

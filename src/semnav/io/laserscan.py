@@ -22,8 +22,16 @@ themselves, not from `angle_max`, which drivers disagree on by one increment. Re
    fills it with `ScanSpec.invalid_fill` (range_max when unset, i.e. "nothing seen
    there"). A consumer that must tell unseen from open space uses the mask.
 
-The scan frame is taken as the body frame (x forward, y left); a sensor mounted rotated
-needs its yaw added to angle_min first.
+4. **Mount.** The readings are in the scanner's frame; `LaserScanGeometry.mounted(yaw,
+   flip)` turns them into the body frame (x forward, y left): body angle = yaw + flip *
+   sensor angle, flip -1 for a scanner mounted upside down (`semnav.io.mount.Mount.planar`).
+5. **Fragments of one turn** (safety scanners and some drivers publish a turn as several
+   messages, each a sector): `TurnAssembler` joins consecutive messages whose sectors do
+   not overlap into one scan, stamped with its first fragment's stamp (a LaserScan's stamp
+   is that of its first reading). A message whose sector overlaps the turn so far, or
+   stamped more than `window` s after its first fragment, starts the next turn. The joined
+   scan equals the one a single message of the whole turn gives (the minimum per beam is
+   taken over all of them).
 """
 
 from __future__ import annotations
@@ -66,6 +74,32 @@ class LaserScanGeometry:
         """From a deserialised sensor_msgs/LaserScan (anything with its field names)."""
         return cls(float(msg.angle_min), float(msg.angle_increment), len(msg.ranges),
                    float(msg.range_min), float(msg.range_max))
+
+    def mounted(self, yaw: float = 0.0, flip: float = 1.0) -> "LaserScanGeometry":
+        """The same readings in the body frame of a scanner turned `yaw` rad, upside down
+        when `flip` is -1: reading k lies at yaw + flip * (angle_min + k * angle_increment)."""
+        if yaw == 0.0 and flip == 1.0:
+            return self
+        return LaserScanGeometry(yaw + flip * self.angle_min, flip * self.angle_increment, self.n_readings,
+                                 self.range_min, self.range_max)
+
+    def closest(self, range_min: float) -> "LaserScanGeometry":
+        """The geometry with range_min raised to at least `range_min` m (the ingest's and the
+        node's `range_min`, honoured as the point cloud path honours it)."""
+        if range_min <= self.range_min:
+            return self
+        if range_min >= self.range_max:
+            raise SemnavError(f"range_min {range_min} m is not below the LaserScan's range_max {self.range_max} m")
+        return LaserScanGeometry(self.angle_min, self.angle_increment, self.n_readings, range_min, self.range_max)
+
+    @property
+    def sector(self) -> tuple[float, float]:
+        """(start rad in [0, 2 pi), width rad) of the circle the readings cover, each reading
+        `|angle_increment|` wide (at most the whole circle)."""
+        inc = abs(self.angle_increment)
+        last = self.angle_min + (self.n_readings - 1) * self.angle_increment
+        start = min(self.angle_min, last) - inc / 2
+        return start % (2 * math.pi), min(self.n_readings * inc, 2 * math.pi)
 
 
 def overlap_margin(geom: LaserScanGeometry, spec: ScanSpec) -> float:
@@ -141,3 +175,79 @@ def reference_laserscan_to_ranges(ranges: list[float], geom: LaserScanGeometry, 
             best = min(best, value)
         out.append(best if any_valid else math.nan)
     return out
+
+
+def sectors_overlap(a: tuple[float, float], b: tuple[float, float], margin: float) -> bool:
+    """Do circle sectors a and b, each (start rad, width rad), overlap by more than `margin` rad?"""
+    d = (b[0] - a[0]) % (2 * math.pi)
+    return d < a[1] - margin or (2 * math.pi - d) < b[1] - margin
+
+
+# s: a turn's fragments are stamped within this of its first one (a turn takes at most
+# 0.25 s on scanners at 4 Hz and faster; safety scanners turn at 25-40 Hz).
+FRAGMENT_WINDOW = 0.25
+# A fragment may share this many readings with the last one (drivers that repeat the boundary
+# reading) and still count as the turn's next fragment, not the next turn's first.
+SHARED_READINGS = 1.5
+
+
+@dataclass
+class Turn:
+    """One assembled scan: REP-117 ranges (n_beams,) (NaN invalid or unseen), the seen mask,
+    the first fragment's stamp (s) and the number of messages joined."""
+
+    stamp: float
+    ranges: np.ndarray
+    seen: np.ndarray
+    fragments: int
+    sectors: list
+
+
+class TurnAssembler:
+    """Consecutive LaserScan messages -> scans, joining the fragments of one turn (point 5
+    of the module docstring). `add(stamp, ranges, geom)` returns the turns it completed
+    (a list, usually empty or one); `finish()` the last one. `window` 0 makes every message
+    its own scan. Geometries must already be in the body frame (`LaserScanGeometry.mounted`)."""
+
+    def __init__(self, spec: ScanSpec, window: float) -> None:
+        if not (math.isfinite(window) and window >= 0):
+            raise SemnavError(f"fragment window must be >= 0 s, got {window}")
+        self.spec, self.window = spec, window
+        self.turn: Turn | None = None
+        self._overlaps: dict[LaserScanGeometry, np.ndarray] = {}
+
+    def overlap(self, geom: LaserScanGeometry) -> np.ndarray:
+        if geom not in self._overlaps:
+            self._overlaps[geom] = overlap_matrix(geom, self.spec)
+        return self._overlaps[geom]
+
+    def _joins(self, stamp: float, geom: LaserScanGeometry) -> bool:
+        turn = self.turn
+        if turn is None or self.window == 0 or not 0 <= stamp - turn.stamp <= self.window:
+            return False
+        covered = sum(w for _, w, _ in turn.sectors)
+        if covered >= 2 * math.pi - 1e-9:
+            return False
+        sector = geom.sector
+        return not any(sectors_overlap(s, sector, SHARED_READINGS * min(inc, abs(geom.angle_increment)))
+                       for *s, inc in turn.sectors)
+
+    def add(self, stamp: float, ranges: np.ndarray, geom: LaserScanGeometry) -> list[Turn]:
+        raw, seen = laserscan_to_ranges(ranges, geom, self.spec, self.overlap(geom))
+        done = []
+        if self._joins(stamp, geom):
+            t = self.turn
+            t.ranges = np.fmin(t.ranges, raw)  # NaN (invalid here) yields to the other's reading
+            t.seen = t.seen | seen
+            t.fragments += 1
+            t.sectors.append((*geom.sector, abs(geom.angle_increment)))
+        else:
+            if self.turn is not None:
+                done.append(self.turn)
+            self.turn = Turn(stamp, raw, seen, 1, [(*geom.sector, abs(geom.angle_increment))])
+        return done
+
+    def finish(self) -> list[Turn]:
+        done = [self.turn] if self.turn is not None else []
+        self.turn = None
+        return done

@@ -26,7 +26,7 @@ full circle of 36 bins of 10 degrees is 36 bins and not 37.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -35,6 +35,7 @@ from semnav.sensors.scan import ScanSpec
 
 _BIN_COUNT_TOLERANCE = 1e-9  # bins; float noise ignored when counting bins
 _TWO_PI = 2 * math.pi
+_ORIGIN = 1e-9  # m: a point nearer the sensor than this is a (0, 0, 0) "no return" point, not a hit
 
 
 @dataclass(frozen=True)
@@ -170,10 +171,33 @@ def pointcloud_to_scan(points: np.ndarray, spec: ScanSpec, cfg: PointCloudToScan
     `cfg` must have one bin per beam, centred on the beams (`PointCloudToScanConfig.for_spec`);
     empty bins follow REP-117 through `spec.sanitize` (+inf and range_max + inf_epsilon
     both read range_max)."""
+    _check_bins(spec, cfg)
+    return spec.sanitize(pointcloud_to_ranges(points, cfg)).astype(np.float32)
+
+
+def _check_bins(spec: ScanSpec, cfg: PointCloudToScanConfig) -> None:
     inc = 2 * math.pi / spec.n_beams
     offset = (cfg.angle_min - (spec.angle_min - inc / 2) + math.pi) % (2 * math.pi) - math.pi
     if cfg.n_bins != spec.n_beams or not math.isclose(cfg.angle_increment, inc) or abs(offset) > 1e-9:
         raise ConfigError(f"conversion has {cfg.n_bins} bins of {cfg.angle_increment:.4f} rad; the ScanSpec "
                           f"needs {spec.n_beams} of {inc:.4f} centred on its beams: use "
                           f"PointCloudToScanConfig.for_spec")
-    return spec.sanitize(pointcloud_to_ranges(points, cfg)).astype(np.float32)
+
+
+def pointcloud_to_raw_scan(points: np.ndarray, spec: ScanSpec, cfg: PointCloudToScanConfig) -> np.ndarray:
+    """One cloud -> REP-117 ranges (n_beams,) float64, before `spec.sanitize`: a beam's
+    smallest kept range, +inf where no point reached it, and NaN (invalid) where only
+    returns closer than `cfg.range_min` did (points at the origin excepted: drivers publish
+    (0, 0, 0) for "no return"). A LaserScan reading below range_min is invalid too
+    (`semnav.io.laserscan.rep117_values`), so the two paths of one scanner agree beam by
+    beam, hits inside the blind zone included (issue 16, point 5). Sanitised, this is
+    `pointcloud_to_scan`, except that such beams read `spec.invalid_fill`."""
+    _check_bins(spec, cfg)
+    # One binning down to (not at) the origin; the blind-zone points are then set apart.
+    _, bins, r = _bin_points(points, replace(cfg, range_min=min(cfg.range_min, _ORIGIN)))
+    kept = r >= cfg.range_min
+    raw = np.full(cfg.n_bins, np.inf)
+    np.minimum.at(raw, bins[kept], r[kept])
+    blind = np.zeros(cfg.n_bins, dtype=bool)
+    blind[bins[~kept]] = True
+    return np.where(np.isinf(raw) & blind, np.nan, raw)

@@ -22,6 +22,10 @@ from semnav.errors import SemnavError
 from semnav.vocabulary import BEHAVIOURS
 
 JUMP = 5.0  # m between consecutive poses that marks a new run (a respawn), not motion
+# Issue 16: above this share of noise scans (outside every learned cluster, labelled by the
+# nearest-cluster fallback or "unknown"), `semnav replay` warns and the ROS 2 node's
+# diagnostics turn WARN: the recording is unlike anything the model was fitted on.
+NOISE_WARN_SHARE = 0.3
 
 
 @dataclass
@@ -106,7 +110,8 @@ def classify_run(scans: np.ndarray, classifier, smoother, breaks: np.ndarray) ->
             smoother.reset()
         smoothed.append(smoother.update(str(label)))
     return {"raw": np.asarray(pred.label, dtype=object), "smoothed": np.asarray(smoothed, dtype=object),
-            "confidence": np.asarray(pred.confidence, dtype=np.float64)}
+            "confidence": np.asarray(pred.confidence, dtype=np.float64),
+            "noise": np.asarray(pred.noise, dtype=bool)}
 
 
 def reconstruction(scans: np.ndarray, pose: np.ndarray, range_max: float, angles: np.ndarray,
@@ -192,13 +197,18 @@ def draw_replay(run: Run, result: dict[str, np.ndarray], path: str | Path, range
 
 
 def summarise(run: Run, result: dict[str, np.ndarray]) -> dict:
-    """Shares of each smoothed behaviour, segment count, accuracy against ground truth."""
+    """Shares of each smoothed behaviour, segment count, accuracy against ground truth, and
+    how much of the run the model knows (issue 16): `noise_share`, the share of scans outside
+    every learned cluster (HDBSCAN noise: their label is the nearest cluster's fallback, or
+    unknown), and `unknown_share`, the share whose raw label is unknown."""
     smoothed = result["smoothed"]
     out = {
         "scans": int(len(smoothed)),
         "segments": len(segments(smoothed)),
         "share": {n: float(np.mean(smoothed == n)) for n in sorted(set(smoothed.tolist()))},
         "mean_confidence": float(np.mean(result["confidence"])),
+        "noise_share": float(np.mean(result["noise"])),
+        "unknown_share": float(np.mean(result["raw"] == "unknown")),
     }
     if run.truth is not None:
         truth = np.asarray(BEHAVIOURS, dtype=object)[run.truth]

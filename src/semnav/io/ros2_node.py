@@ -47,7 +47,9 @@ import numpy as np
 
 from semnav.errors import ConfigError, SemnavError
 from semnav.io.laserscan import LaserScanGeometry, laserscan_to_scan
-from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
+from semnav.io.mount import IDENTITY_MOUNT, Mount, rotation_matrix  # noqa: F401 (rotation_matrix: re-exported)
+from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_raw_scan
+from semnav.io.replay import NOISE_WARN_SHARE
 from semnav.io.rosbag import (MIN_STEP_SHARE, interpolate_odometry, livox_points, odometry_state,
                               pointcloud2_points, stamp_seconds)
 from semnav.sensors.scan import ScanSpec
@@ -90,7 +92,7 @@ class NodeParams:
     # --- scan conversion
     min_height: float = -0.3  # m, lowest point kept (relative to the sensor, levelled), point clouds only
     max_height: float = 1.0  # m, highest point kept, point clouds only
-    range_min: float = 0.1  # m, closest point kept (point clouds): blind zone, (0, 0, 0) no-return points
+    range_min: float = 0.1  # m, closest return kept (LaserScan and point clouds alike): blind zone, (0, 0, 0) points
     # --- models and plan
     plan: str = ""  # plan file (JSON or YAML) to start at launch ("": wait for a navigate_plan goal)
     model: str = ""  # perception: "" the shipped model, a model folder, or a classifier.onnx file
@@ -176,59 +178,7 @@ def qos_settings(profile: str, depth: int) -> dict:
 
 # --- the sensor mount ---------------------------------------------------------------------
 
-def rotation_matrix(q) -> np.ndarray:
-    """3x3 rotation of a unit quaternion with fields x, y, z, w (normalised here)."""
-    x, y, z, w = (float(q.x), float(q.y), float(q.z), float(q.w))
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if not (math.isfinite(n) and n > 0):
-        raise SemnavError(f"quaternion ({x}, {y}, {z}, {w}) is not a rotation")
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-
-
-@dataclass(frozen=True)
-class Mount:
-    """Where the LiDAR sits on the robot: base_frame <- sensor frame, p_base = R p + t."""
-
-    rotation: np.ndarray  # (3, 3)
-    translation: np.ndarray  # (3,) m
-    source: str = "parameters"  # "tf" or "parameters"
-
-    @classmethod
-    def from_params(cls, p: NodeParams) -> "Mount":
-        cr, sr = math.cos(p.mount_roll), math.sin(p.mount_roll)
-        cp, sp = math.cos(p.mount_pitch), math.sin(p.mount_pitch)
-        cy, sy = math.cos(p.mount_yaw), math.sin(p.mount_yaw)
-        rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
-        ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
-        rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
-        return cls(rz @ ry @ rx, np.array([p.mount_x, p.mount_y, p.mount_z]), "parameters")
-
-    @classmethod
-    def from_transform(cls, transform) -> "Mount":
-        """From a geometry_msgs/TransformStamped (what tf2's lookup_transform returns)."""
-        tf = transform.transform
-        t = np.array([float(tf.translation.x), float(tf.translation.y), float(tf.translation.z)])
-        if not np.isfinite(t).all():
-            raise SemnavError(f"TF mount translation {t} is not finite")
-        return cls(rotation_matrix(tf.rotation), t, "tf")
-
-    @property
-    def planar(self) -> tuple[float, float]:
-        """(yaw rad of the sensor's x axis in the base plane, +1 upright / -1 upside down)."""
-        r = self.rotation
-        return math.atan2(r[1, 0], r[0, 0]), (1.0 if r[2, 2] >= 0 else -1.0)
-
-    def points_to_base(self, points: np.ndarray) -> np.ndarray:
-        """Sensor-frame points (N, 3) rotated into base_frame and shifted by the mount's x, y;
-        heights stay relative to the sensor's origin, so the height band keeps its meaning."""
-        shift = np.array([self.translation[0], self.translation[1], 0.0])
-        return points @ self.rotation.T + shift
-
-
-IDENTITY_MOUNT = Mount(np.eye(3), np.zeros(3), "identity")
+# Mount, rotation_matrix and IDENTITY_MOUNT live in semnav.io.mount (shared with `semnav ingest rosbag`).
 
 
 class ScanConverter:
@@ -237,7 +187,9 @@ class ScanConverter:
     LaserScan: the mount's yaw is added to each beam's angle (and the angles mirrored for a
     scanner mounted upside down); its x, y offset is not applied (a LaserScan's ranges are
     from the sensor's origin; offsets of a few cm are far below the beams' 10 degrees).
-    Point clouds: every point is moved into the base frame (`Mount.points_to_base`)."""
+    Point clouds: every point is moved into the base frame (`Mount.points_to_base`).
+    `range_min` is honoured alike by both (issue 16): a LaserScan reading below it, or a
+    beam only blind-zone points reached, is invalid (`ScanSpec.sanitize` fills it)."""
 
     def __init__(self, params: NodeParams, spec: ScanSpec) -> None:
         self.params, self.spec = params, spec
@@ -247,16 +199,13 @@ class ScanConverter:
 
     def __call__(self, msg, mount: Mount = IDENTITY_MOUNT) -> np.ndarray:
         if self.params.input_type == "laserscan":
-            g = LaserScanGeometry.of_message(msg)
-            yaw, flip = mount.planar
-            g = LaserScanGeometry(yaw + flip * g.angle_min, flip * g.angle_increment, g.n_readings, g.range_min,
-                                  g.range_max)
+            g = LaserScanGeometry.of_message(msg).closest(self.params.range_min).mounted(*mount.planar)
             scan = laserscan_to_scan(np.asarray(msg.ranges, dtype=np.float64), g, self.spec)[0]
         else:
             points = pointcloud2_points(msg) if self.params.input_type == "pointcloud2" else livox_points(msg)
             if mount is not IDENTITY_MOUNT:
                 points = mount.points_to_base(points)
-            scan = pointcloud_to_scan(points, self.spec, self.cloud_cfg)
+            scan = pointcloud_to_raw_scan(points, self.spec, self.cloud_cfg)
         return self.spec.sanitize(scan)  # REP-117 values never pass: finite, in [0, range_max]
 
 
@@ -503,7 +452,8 @@ class NavigatorLoop:
         self.last_step: float | None = None  # s, stamp of the last scan stepped
         self.plan = None
         self.latency: deque[float] = deque(maxlen=params.latency_window)  # s per step (wall clock)
-        self.noise: deque[bool] = deque(maxlen=params.latency_window)
+        self.noise: deque[bool] = deque(maxlen=params.latency_window)  # the classifier called the scan noise
+        self.unknown: deque[bool] = deque(maxlen=params.latency_window)  # and found no cluster near: "unknown"
         self.first_latency: float | None = None
         self.last: StepOutput | None = None
         self.errors = 0
@@ -577,6 +527,7 @@ class NavigatorLoop:
                 if pred is not None:
                     state["noise"], state["cluster"] = bool(pred.noise), int(pred.cluster)
                     self.noise.append(bool(pred.noise))
+                    self.unknown.append(int(pred.behaviour) < 0)
                 cmd = command(accel, vel, yaw, self.params)
         dt = time.perf_counter() - t0
         if state["status"] not in ("idle", "waiting"):
@@ -604,20 +555,25 @@ class NavigatorLoop:
     def diagnostics(self) -> dict:
         """level (0 OK, 1 WARN, 2 ERROR as diagnostic_msgs/DiagnosticStatus), message and
         key-value pairs: latency of the last step and the median over latency_window, the
-        first step's, the share of noise scans, the behaviour and status."""
+        first step's, the shares of noise and unknown scans over latency_window (issue 16:
+        noise is outside every learned cluster, its label a fallback; unknown has no label),
+        the behaviour and status. WARN above NOISE_WARN_SHARE noise, as `semnav replay`."""
         lat = np.array(self.latency) if self.latency else np.zeros(1)
         noise = float(np.mean(self.noise)) if self.noise else 0.0
+        unknown = float(np.mean(self.unknown)) if self.unknown else 0.0
         s = self.last.state if self.last is not None else {"status": "idle", "behaviour": "unknown", "reason": ""}
         level, message = 0, f"{s['status']}: {s['behaviour']}"
         if s["status"] == "failed":
             level, message = 2, f"failed: {s['reason']}"
-        elif s["status"] == "waiting" or noise > 0.5 or float(lat[-1]) > self.params.dt:
+        elif s["status"] == "waiting" or noise > NOISE_WARN_SHARE or float(lat[-1]) > self.params.dt:
             level = 1
             message += "; " + ("waiting for odometry" if s["status"] == "waiting" else
-                               f"noise share {noise:.0%}" if noise > 0.5 else
+                               f"noise share {noise:.0%}: scans unlike the model's training data"
+                               if noise > NOISE_WARN_SHARE else
                                f"step took {float(lat[-1]) * 1e3:.0f} ms > dt")
         values = {"step_latency_ms": float(lat[-1]) * 1e3, "step_latency_median_ms": float(np.median(lat)) * 1e3,
                   "first_step_latency_ms": (self.first_latency or 0.0) * 1e3, "noise_share": noise,
+                  "unknown_share": unknown,
                   "behaviour": s["behaviour"], "status": s["status"], "errors": self.errors}
         return {"level": level, "message": message, "values": values}
 

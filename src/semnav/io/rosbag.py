@@ -14,6 +14,18 @@ where `bag_time` asks for it (a LiDAR whose clock is not synchronised with the o
 stamps from its own power-on time).
 Odometry is interpolated linearly to each scan's time (yaw unwrapped); a scan further
 than `odom_max_gap` from the nearest odometry message gets NaN pose and velocity.
+
+As real drivers publish (issue 16, point 5):
+- LaserScan fragments of one turn (consecutive messages whose sectors do not overlap,
+  within `fragment_window` s) are joined into one scan (`semnav.io.laserscan.TurnAssembler`);
+  the manifest's `unseen_beams` are the beams no scan covered, `partial_scans` counts the
+  scans that missed part of that field of view (a dropped fragment).
+- The sensor's mount (yaw, upside down) comes from `sensor_yaw` / `sensor_flip` when either
+  is given, else from the bag's /tf_static chain up to the body frame, else none; a
+  LaserScan's beams are turned (and mirrored) by it, a cloud's points rotated into the body
+  frame, so that left stays left (`semnav.io.mount`).
+- `range_min` is honoured alike on both paths: a LaserScan reading below it (or below the
+  message's own range_min) and a beam that only blind-zone points reached are invalid.
 """
 
 from __future__ import annotations
@@ -27,8 +39,10 @@ import numpy as np
 from tqdm import tqdm
 
 from semnav.errors import SemnavError
-from semnav.io.laserscan import LaserScanGeometry, laserscan_to_scan, overlap_matrix
-from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
+from semnav.io.laserscan import FRAGMENT_WINDOW, LaserScanGeometry, TurnAssembler
+from semnav.io.mount import (BASE_FRAMES, IDENTITY_MOUNT, TF_MESSAGE, TF_STATIC, Mount, mount_from_tree,
+                             static_transforms)
+from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_raw_scan
 from semnav.sensors.scan import ScanSpec
 
 LASERSCAN = "sensor_msgs/msg/LaserScan"
@@ -246,7 +260,19 @@ class BagIngestConfig:
     max_height: float | None  # m
     min_period: float = 0.0  # s; a scan sooner than MIN_STEP_SHARE of this after the last one kept is dropped
     bag_time: bool = False  # time messages by the bag's receive time, not their header stamps
-    range_min: float = 0.0  # m, closest point kept (point clouds)
+    range_min: float = 0.0  # m, closest return kept, LaserScan and point clouds alike (below: invalid)
+    fragment_window: float = FRAGMENT_WINDOW  # s; LaserScan fragments of one turn lie within this of its first (0: off)
+    sensor_yaw: float | None = None  # rad, the sensor's yaw on the robot; None: from /tf_static, else 0
+    sensor_flip: bool | None = None  # the sensor is mounted upside down; None: from /tf_static, else upright
+    base_frame: str = ""  # body frame the mount is looked up to in /tf_static ("": base_link, else base_footprint)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.fragment_window) and self.fragment_window >= 0):
+            raise SemnavError(f"fragment window must be >= 0 s, got {self.fragment_window}")
+        if self.sensor_yaw is not None and not math.isfinite(self.sensor_yaw):
+            raise SemnavError(f"sensor yaw must be a finite number of radians, got {self.sensor_yaw}")
+        if not (math.isfinite(self.range_min) and self.range_min >= 0):
+            raise SemnavError(f"range_min must be >= 0 m, got {self.range_min}")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -274,9 +300,22 @@ def _bag_path(path: Path) -> Path:
     """The path AnyReader wants: a ROS 1 .bag file or a ROS 2 bag folder."""
     if not path.exists():
         raise SemnavError(f"bag {path} does not exist")
-    if path.is_file() and path.suffix in (".db3", ".mcap"):
-        return path.parent
-    return path
+    return path.parent if path.is_file() and path.suffix in (".db3", ".mcap") else path
+
+
+def _check_ros2_folder(path: Path, folder: Path) -> Path:
+    """A one-line error for a folder (or a lone .db3 / .mcap) without the bag's metadata.yaml."""
+    if folder.is_dir() and not (folder / "metadata.yaml").is_file():
+        try:
+            files = sorted(p.name for p in folder.iterdir() if p.suffix in (".db3", ".mcap"))
+        except OSError:
+            files = []
+        if files:
+            raise SemnavError(f"{path}: ROS 2 bag file(s) {', '.join(files)} without the bag's metadata.yaml beside "
+                              f"them in {folder}: copy the whole bag folder, or rebuild it with "
+                              f"`ros2 bag reindex {folder}`")
+        raise SemnavError(f"{path} is not a ROS 2 bag folder (no metadata.yaml) nor a ROS 1 .bag file")
+    return folder
 
 
 def _open_reader(paths: list[Path]):
@@ -288,6 +327,8 @@ def _open_reader(paths: list[Path]):
     ros1 = [b.suffix == ".bag" for b in bags]
     if len(bags) > 1 and not all(ros1):
         raise SemnavError("several bags can be read together only when all are ROS 1 .bag files")
+    if not ros1[0]:
+        _check_ros2_folder(paths[0], bags[0])
     store = make_typestore(ros2=not ros1[0])
     try:
         reader = AnyReader(bags, default_typestore=store)
@@ -307,6 +348,54 @@ def _as_paths(path: str | Path | list) -> list[Path]:
 
 def _topic_list(reader) -> str:
     return ", ".join(f"{name} ({info.msgtype})" for name, info in sorted(reader.topics.items())) or "none"
+
+
+def _wants_tf(cfg: BagIngestConfig) -> bool:
+    return cfg.sensor_yaw is None and cfg.sensor_flip is None
+
+
+def read_static_transforms(reader, path: str) -> dict:
+    """child frame -> (parent, Mount) of every tf2_msgs/TFMessage on the bag's /tf_static
+    (empty when it has none)."""
+    conns = [c for c in reader.connections if c.topic.lstrip("/") == TF_STATIC.lstrip("/") and c.msgtype == TF_MESSAGE]
+    if not conns:
+        return {}
+    msgs = []
+    for conn, _, raw in reader.messages(connections=conns):
+        try:
+            msgs.append(reader.deserialize(raw, conn.msgtype))
+        except Exception as e:  # rosbags raises assorted errors on a cut-off message
+            raise SemnavError(f"bag {path}: a {TF_STATIC} message cannot be decoded (truncated or corrupt): {e}") from e
+    return static_transforms(msgs)
+
+
+class SensorMounts:
+    """Mount of each sensor frame (issue 16, point 5): from --sensor-yaw / --sensor-flip when
+    either is given (they override /tf_static), else from the bag's /tf_static chain up to the
+    body frame, else none (the scan frame is taken as the body frame)."""
+
+    def __init__(self, cfg: BagIngestConfig, tree: dict) -> None:
+        self.cfg, self.tree = cfg, tree
+        self.by_frame: dict[str, tuple[str, Mount]] = {}
+
+    def __getitem__(self, frame: str) -> Mount:
+        if frame not in self.by_frame:
+            cfg = self.cfg
+            if not _wants_tf(cfg):
+                base, mount = "", Mount.from_yaw_flip(cfg.sensor_yaw or 0.0, bool(cfg.sensor_flip))
+            else:
+                found = mount_from_tree(self.tree, frame, (cfg.base_frame,) if cfg.base_frame else BASE_FRAMES)
+                base, mount = found if found is not None else ("", IDENTITY_MOUNT)
+            self.by_frame[frame] = (base, mount)
+        return self.by_frame[frame][1]
+
+    def to_base(self, frame: str, points: np.ndarray) -> np.ndarray:
+        mount = self[frame]
+        return points if mount is IDENTITY_MOUNT else mount.points_to_base(points)
+
+    def report(self) -> dict:
+        """frame -> where its mount came from, its yaw (rad), upside down, and the body frame."""
+        return {frame: {**mount.to_dict(), "base_frame": base} for frame, (base, mount) in self.by_frame.items()}
 
 
 def bag_topics(path: str | Path | list) -> dict[str, str]:
@@ -343,21 +432,36 @@ def read_bag(path: str | Path | list, cfg: BagIngestConfig, spec: ScanSpec,
         if lidar_type != LASERSCAN:
             if cfg.min_height is None or cfg.max_height is None:
                 raise SemnavError(f"topic {cfg.lidar_topic} carries point clouds ({lidar_type}): give the height "
-                                  f"band with --min-height and --max-height (m, in the sensor frame)")
+                                  f"band with --min-height and --max-height (m above the sensor)")
             pc_cfg = PointCloudToScanConfig.for_spec(spec, min_height=cfg.min_height, max_height=cfg.max_height,
                                                      range_min=cfg.range_min)
+        mounts = SensorMounts(cfg, read_static_transforms(reader, path) if _wants_tf(cfg) else {})
         wanted = [c for c in reader.connections if c.topic in (cfg.lidar_topic, cfg.odom_topic)]
-        scans, scan_t, odom_t, odom = [], [], [], []
-        seen = np.ones(spec.n_beams, dtype=bool)
-        overlaps: dict[LaserScanGeometry, np.ndarray] = {}  # one overlap matrix per scanner layout
+        scans, scan_t, seen, fragments, odom_t, odom = [], [], [], [], [], []
+        assembler = TurnAssembler(spec, cfg.fragment_window)
+        livox_frames: dict[int, str] = {}  # connection id -> frame of its messages (the fast path skips headers)
+        all_seen = np.ones(spec.n_beams, dtype=bool)
+
+        def take(turns) -> None:
+            for turn in turns:
+                scans.append(turn.ranges)
+                scan_t.append(turn.stamp)
+                seen.append(turn.seen)
+                fragments.append(turn.fragments)
+
         total = sum(topics[t].msgcount for t in {cfg.lidar_topic, cfg.odom_topic} if t is not None)
         messages = reader.messages(connections=wanted)
+        lidar_messages = 0
         for i, (conn, bag_ns, raw) in enumerate(tqdm(messages, total=total, desc="read bag", disable=not progress,
                                                       unit="msg")):
-            if conn.msgtype in LIVOX_TYPES and (fast := livox_raw_points(raw, reader.is2)) is not None:
+            lidar_messages += conn.topic == cfg.lidar_topic
+            if conn.msgtype in LIVOX_TYPES and conn.id in livox_frames \
+                    and (fast := livox_raw_points(raw, reader.is2)) is not None:
                 stamp, points = fast
-                scans.append(pointcloud_to_scan(points, spec, pc_cfg))
+                scans.append(pointcloud_to_raw_scan(mounts.to_base(livox_frames[conn.id], points), spec, pc_cfg))
                 scan_t.append(stamp if stamp and not cfg.bag_time else bag_ns * 1e-9)
+                seen.append(all_seen)
+                fragments.append(1)
                 continue
             try:
                 msg = reader.deserialize(raw, conn.msgtype)
@@ -369,18 +473,21 @@ def read_bag(path: str | Path | list, cfg: BagIngestConfig, spec: ScanSpec,
                 odom_t.append(t)
                 odom.append(odometry_state(msg))
                 continue
+            frame = str(msg.header.frame_id)
             if conn.msgtype == LASERSCAN:
-                geom = LaserScanGeometry.of_message(msg)
-                if geom not in overlaps:
-                    overlaps[geom] = overlap_matrix(geom, spec)
-                scan, beam_seen = laserscan_to_scan(np.asarray(msg.ranges), geom, spec, overlaps[geom])
-                seen &= beam_seen
-            elif conn.msgtype == POINTCLOUD2:
-                scan = pointcloud_to_scan(pointcloud2_points(msg), spec, pc_cfg)
+                geom = LaserScanGeometry.of_message(msg).closest(cfg.range_min).mounted(*mounts[frame].planar)
+                take(assembler.add(t, np.asarray(msg.ranges), geom))
+                continue
+            if conn.msgtype == POINTCLOUD2:
+                points = pointcloud2_points(msg)
             else:
-                scan = pointcloud_to_scan(livox_points(msg), spec, pc_cfg)
-            scans.append(scan)
+                livox_frames[conn.id] = frame
+                points = livox_points(msg)
+            scans.append(pointcloud_to_raw_scan(mounts.to_base(frame, points), spec, pc_cfg))
             scan_t.append(t)
+            seen.append(all_seen)
+            fragments.append(1)
+        take(assembler.finish())
     except SemnavError:
         raise
     except (struct.error, ValueError, KeyError, OSError, EOFError) as e:
@@ -395,8 +502,10 @@ def read_bag(path: str | Path | list, cfg: BagIngestConfig, spec: ScanSpec,
     stamp = stamp[order]
     state = interpolate_odometry(stamp, np.asarray(odom_t), np.asarray(odom).reshape(-1, 5), cfg.odom_max_gap)
     n = len(stamp)
+    seen = np.stack(seen)
+    covered = seen.any(axis=0)  # the sensor's field of view: beams some scan saw
     arrays = {
-        "scans": np.stack(scans)[order].astype(np.float32),
+        "scans": spec.sanitize(np.stack(scans)[order]).astype(np.float32),
         "pose": state[:, :3].astype(np.float32),
         "velocity": state[:, 3:].astype(np.float32),
         "robot": np.zeros(n, dtype=np.int16),
@@ -409,8 +518,11 @@ def read_bag(path: str | Path | list, cfg: BagIngestConfig, spec: ScanSpec,
         "odometry_messages": len(odom_t),
         "scans_with_pose": int(np.isfinite(state[:, 0]).sum()),
         "pointcloud_to_scan": pc_cfg.to_dict() if pc_cfg else None,
-        "unseen_beams": np.flatnonzero(~seen).tolist(),
-        "lidar_messages": len(scan_t),
+        "unseen_beams": np.flatnonzero(~covered).tolist(),
+        "partial_scans": int((covered & ~seen[order]).any(axis=1).sum()),
+        "fragments_per_scan": int(np.median(np.asarray(fragments)[order])),
+        "mount": mounts.report(),
+        "lidar_messages": lidar_messages,
         "duration_s": float(stamp[-1] - stamp[0]),
     }
     return arrays, info

@@ -177,8 +177,9 @@ def _eval(args) -> int:
     summary = run_eval(clf, args.out, _sets(args), args.robots, args.steps, ceiling=args.ceiling,
                        progress=not args.no_progress)
     for name, m in summary["sets"].items():
+        noise = f"  noise {m['noise_share']:.4f}" if "noise_share" in m else ""  # the kNN ceiling has none
         print(f"{name:16s} macro recall {m['macro_recall']:.3f}  non-adjacent {m['non_adjacent_share']:.4f}  "
-              f"unlabeled {m['unlabeled_share']:.4f}  ({m['scans']} scans)")
+              f"unlabeled {m['unlabeled_share']:.4f}{noise}  ({m['scans']} scans)")
     print(f"written to {args.out}/eval.json, eval.md, eval.csv, confusion_*.png")
     return 0
 

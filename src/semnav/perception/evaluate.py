@@ -48,7 +48,8 @@ def confusion(truth: np.ndarray, pred: np.ndarray) -> np.ndarray:
 
 def metrics(counts: np.ndarray) -> dict:
     """Recall per class (None where the class has no scans), macro recall over present
-    classes, unknown share and non-adjacent mistake share of all scans."""
+    classes, unknown share (`unlabeled_share`, also as `unknown_share`, the name replay and
+    the ROS 2 node use) and non-adjacent mistake share of all scans."""
     support = counts.sum(axis=1)
     total = int(support.sum())
     recall = {b: (float(counts[i, i] / support[i]) if support[i] else None) for i, b in enumerate(BEHAVIOURS)}
@@ -58,12 +59,16 @@ def metrics(counts: np.ndarray) -> dict:
             "macro_recall": float(np.mean(present)) if present else float("nan"),
             "accuracy": float(np.trace(counts[:, :N_BEHAVIOURS]) / max(total, 1)),
             "unlabeled_share": float(counts[:, N_BEHAVIOURS].sum() / max(total, 1)),
+            "unknown_share": float(counts[:, N_BEHAVIOURS].sum() / max(total, 1)),
             "non_adjacent_share": float(non_adjacent / max(total, 1))}
 
 
 def evaluate_scans(clf: BehaviorClassifier, scans: np.ndarray, truth: np.ndarray) -> tuple[np.ndarray, dict]:
-    counts = confusion(truth, clf.predict(scans).behaviour)
-    return counts, metrics(counts)
+    """Confusion counts and `metrics`, plus `noise_share` (issue 16): the share of scans
+    outside every learned cluster (HDBSCAN noise; labelled by the fallback or unknown)."""
+    pred = clf.predict(scans)
+    counts = confusion(truth, pred.behaviour)
+    return counts, {**metrics(counts), "noise_share": float(np.mean(pred.noise))}
 
 
 class KnnCeiling:
@@ -118,9 +123,10 @@ def run_eval(clf: BehaviorClassifier, out: str | Path, sets: tuple[HeldOutSet, .
                              f"macro recall {m['macro_recall']:.3f}")
     with atomic_path(out / "eval.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=1) + "\n")
-    header = ["set", "scans", "macro_recall", "non_adjacent_share", "unlabeled_share", *BEHAVIOURS]
+    header = ["set", "scans", "macro_recall", "non_adjacent_share", "unlabeled_share", "noise_share", *BEHAVIOURS]
     rows = [[name, m["scans"], f"{m['macro_recall']:.4f}", f"{m['non_adjacent_share']:.4f}",
-             f"{m['unlabeled_share']:.4f}", *("" if m["recall"][b] is None else f"{m['recall'][b]:.3f}"
+             f"{m['unlabeled_share']:.4f}", f"{m['noise_share']:.4f}" if "noise_share" in m else "",
+             *("" if m["recall"][b] is None else f"{m['recall'][b]:.3f}"
                                               for b in BEHAVIOURS)]
             for name, m in summary["sets"].items()]
     with atomic_path(out / "eval.csv") as tmp, open(tmp, "w", newline="") as f:
