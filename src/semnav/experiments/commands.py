@@ -43,7 +43,9 @@ def register(sub) -> None:
                            help=f"local worker processes, 1 to 64 (default: all cores, {os.cpu_count()})")
             q.add_argument("--backend", choices=("process", "ray"), default="process",
                            help="process pool (default) or Ray tasks (optional extra semnav[ray])")
-            q.add_argument("--ray-address", default=None, help="Ray cluster address (default: a local Ray)")
+            q.add_argument("--ray-address", default=None,
+                           help="Ray cluster address, e.g. auto or ray://HEAD:10001 (default: $RAY_ADDRESS, else "
+                                "a local Ray)")
             q.add_argument("--methods", default="semantic,baseline",
                            help="comma-separated methods (default semantic,baseline)")
         q.set_defaults(func=run)

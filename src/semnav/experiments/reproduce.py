@@ -51,7 +51,7 @@ class ReproduceConfig:
     seed: int = 0  # mission seed
     workers: int | None = None  # local processes (default: all cores)
     backend: str = "process"  # "process" or "ray"
-    ray_address: str | None = None  # a Ray cluster; None starts a local Ray
+    ray_address: str | None = None  # a Ray cluster; None: the one RAY_ADDRESS names, else a local Ray
     methods: tuple[str, ...] = METHODS
     chunk: int = 25  # missions stepped together in one batch simulator
 

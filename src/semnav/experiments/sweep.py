@@ -99,8 +99,9 @@ def run_sweep(trials: list[Trial], run_batch: BatchRunner, results_dir: str | Pa
     """Run every trial not already in `results_dir`; return all results by trial key.
 
     backend "process": a local pool of `workers` processes (default: all cores; 1 runs
-    in this process). backend "ray": Ray tasks on a local Ray, or on the cluster at
-    `ray_address`."""
+    in this process). backend "ray": Ray tasks on the cluster at `ray_address` (None: the
+    one RAY_ADDRESS names, else a local Ray started for the sweep; README, "Sweeps on a Ray
+    cluster"). A Ray already initialised in this process is used and left running."""
     results_dir = Path(results_dir)
     results_dir.mkdir(parents=True, exist_ok=True)
     _remove_stale_temporaries(results_dir)
