@@ -244,8 +244,8 @@ def run_replay(args) -> int:
     summary["smoother"] = {"window": smoother.window, "method": smoother.method}
     if summary["noise_share"] > NOISE_WARN_SHARE:  # issue 16: say so when the model does not know the data
         print(f"semnav: warning: {summary['noise_share']:.0%} of the scans lie outside every cluster the model "
-              f"learned (labels there are fallbacks; {summary['unknown_share']:.0%} unknown): the recording is "
-              f"unlike its training data", file=sys.stderr)
+              f"learned (HDBSCAN noise: their labels are nearest-cluster fallbacks; "
+              f"{summary['unknown_share']:.0%} unknown)", file=sys.stderr)
     if args.json:
         print(json.dumps(summary))
     else:
