@@ -17,7 +17,7 @@ import yaml
 import ros2_fakes
 from semnav.io.ros2_node import STATUS, NodeParams
 
-ROS2 = Path(__file__).resolve().parents[1] / "ros2"
+ROS2 = Path(__file__).resolve().parents[2] / "ros2"
 PKG = ROS2 / "semnav_ros"
 IFACE = ROS2 / "semnav_interfaces"
 
