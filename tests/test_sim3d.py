@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
+from semnav.sensors.cloud import height_above_ground
 from semnav.sensors.raycast import RayCaster
 from semnav.sensors.scan import ScanSpec
 from semnav.sim3d.collision import CollisionChecker, box_triangle_overlap, reference_box_triangle_overlap
@@ -133,14 +134,18 @@ def test_cylinders_analytic():
     assert cast_cylinders(np.array([5.2, 0.1, 3.0]), dirs[2:], cyl)[0] == pytest.approx(1.25)
 
 
+# Not (-20, 1) before the bridge: the 2 m heightfield dips 0.4-1.5 m into a ditch in front
+# of the deck's end there, and the ground-relative band rightly reads the deck's edge above it.
 @pytest.mark.parametrize("world_fn,pose", [(cross_intersection, (3.0, 2.0, 0.3)),
-                                           (straight_bridge, (-20.0, 1.0, 0.0)),
+                                           (straight_bridge, (-35.0, 1.0, 0.0)),
                                            (straight_bridge, (5.0, 0.5, 0.1))])
-def test_scan_from_cloud_matches_fine_2d_raycast(world_fn, pose):
+@pytest.mark.parametrize("beam_width", [2.0, None])
+def test_scan_from_cloud_matches_fine_2d_raycast(world_fn, pose, beam_width):
     """On flat ground every obstacle crosses the height band, so the 3D pipeline must give
-    the planar answer: the 2D ray caster at the LiDAR's azimuths, binned the same way."""
+    the planar answer: the 2D ray caster at the LiDAR's azimuths, binned the same way (each
+    beam's 2 deg window, or its whole bin)."""
     world = world_fn()
-    cfg = LidarConfig(range_noise=0.0, h_resolution=0.2)
+    cfg = LidarConfig(range_noise=0.0, h_resolution=0.2, beam_width=beam_width)
     lidar = Lidar3D(build_scene(world), cfg)
     spec = ScanSpec()
     x, y, yaw = pose
@@ -148,19 +153,44 @@ def test_scan_from_cloud_matches_fine_2d_raycast(world_fn, pose):
     fine = ScanSpec(n_beams=1800, range_max=40.0, angle_min=math.radians(0.1))  # the LiDAR's azimuths
     r = RayCaster(world.segments, fine, bounds=world.bounds).scan(np.array([[x, y]]), np.array([yaw]))[0]
     pts = np.column_stack([r * np.cos(fine.angles), r * np.sin(fine.angles), np.zeros(1800)])[r < 40.0]
-    ref = pointcloud_to_scan(pts, spec, PointCloudToScanConfig.for_spec(spec, min_height=-1.0, max_height=1.0))
-    assert np.abs(scan3d - ref).max() < 0.1
+    k = cfg.beam_stride(spec)
+    assert k == (5 if beam_width else 1)
+    windows = ScanSpec(n_beams=36 * k)
+    ref = pointcloud_to_scan(pts, windows, PointCloudToScanConfig.for_spec(windows, min_height=-1.0, max_height=1.0))
+    assert np.abs(scan3d - ref[::k]).max() < 0.1
+
+
+@pytest.mark.parametrize("world_fn,pose", [(cross_intersection, (3.0, 2.0, 0.3)), (building_field, (20.0, 8.0, 0.4))])
+def test_beams_read_like_the_2d_rays(world_fn, pose):
+    """The 2D-trained perception reads single-ray beams: a beam's 2 deg window gives the 2D
+    ray's range to within a few decimetres, where its whole 10 deg bin reads walls met at
+    an angle metres nearer."""
+    world = world_fn()
+    spec = ScanSpec()
+    x, y, yaw = pose
+    ray = RayCaster(world.segments, spec, bounds=world.bounds).scan(np.array([[x, y]]), np.array([yaw]))[0]
+    scene = build_scene(world)
+    err = {}
+    for width in (2.0, None):
+        cfg = LidarConfig(range_noise=0.0, beam_width=width)
+        cloud = Lidar3D(scene, cfg).capture(np.array([x, y, cfg.mount_height]), _flat_rotation(yaw))
+        err[width] = np.abs(cloud_to_scan(cloud, spec, cfg) - ray)
+    assert np.median(err[2.0]) < 0.1 and err[2.0].max() < 1.0
+    assert err[None].max() > 2.0
 
 
 def test_band_drops_ground_and_water(bridge_scene):
-    """On flat ground the band keeps no ground or water return, only what stands on it."""
+    """On flat ground the band keeps no ground or water return within the scan's range, only
+    what stands on it."""
     cfg = LidarConfig(range_noise=0.0)
     lidar = Lidar3D(bridge_scene, cfg)
     spec = ScanSpec()
     conv = cfg.scan_conversion(spec)
     for x in (-45.0, 0.0):  # on the road; on the deck, over the water
         cloud = lidar.capture(np.array([x, 0.0, 1.7]), np.eye(3))
-        in_band = (cloud.points[:, 2] >= conv.min_height) & (cloud.points[:, 2] <= conv.max_height)
+        h = height_above_ground(cloud.points, conv.ground)
+        planar = np.hypot(cloud.points[:, 0], cloud.points[:, 1])
+        in_band = (h >= conv.min_height) & (h <= conv.max_height) & (planar <= spec.range_max)
         assert (cloud.kinds == FACE_KIND_ID["ground"]).sum() > 1000
         surfaces = np.isin(cloud.kinds, [FACE_KIND_ID["ground"], FACE_KIND_ID["water"], FACE_KIND_ID["deck"]])
         assert in_band.any() and not (in_band & surfaces).any()
@@ -288,4 +318,46 @@ def test_both_patterns_see_the_railings_on_a_deck():
     for scan in scans:
         assert scan[9] == pytest.approx(2.5, abs=0.15) and scan[27] == pytest.approx(2.5, abs=0.15)
         assert scan[0] == scan[18] == 15.0
-    assert np.abs(scans[0] - scans[1]).max() < 0.3
+    # Beams 1 and 35 graze the railing 13-16 m out: each pattern reads it at its own azimuths.
+    assert np.abs(scans[0] - scans[1]).max() < 0.6
+
+
+# --- many cars at once ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("pattern", ["spinning32", "mid360"])
+def test_step_many_equals_stepping_one_by_one(pattern):
+    """Cars stepped together (all rays in one Embree call, clouds converted in one pass)
+    get exactly what each gets from `Sim3D.step` alone: scans, clouds, labels, collisions,
+    states, with moving agents in the scene and LiDAR noise on."""
+    from semnav.sim3d.sim import step_many
+    from semnav.world.clutter import make_dynamic_agents
+
+    world = cross_intersection()
+    base = Sim3D(world, Sim3DConfig(lidar=LidarConfig.preset(pattern)), dynamic=make_dynamic_agents(world, 6, seed=0))
+    starts = [(-30.0, 0.5, 0.0), (-10.0, -1.0, 0.2), (0.5, -25.0, 1.5), (20.0, 1.0, math.pi)]
+    one, many = [base.fork(i) for i in range(4)], [base.fork(i) for i in range(4)]
+    for s, p in zip(one + many, starts + starts):
+        s.reset(*p)
+    rng = np.random.default_rng(0)
+    for _ in range(6):
+        accel = rng.uniform(-2, 2, size=(4, 2))
+        alone = [s.step(a) for s, a in zip(one, accel)]
+        together = step_many(many, accel)
+        for a, b in zip(alone, together):
+            np.testing.assert_array_equal(a.scan, b.scan)
+            np.testing.assert_array_equal(a.cloud.points, b.cloud.points)
+            np.testing.assert_array_equal(a.cloud.kinds, b.cloud.kinds)
+            assert (a.behaviour, a.collided, a.in_water, a.state, a.t) == (b.behaviour, b.collided, b.in_water,
+                                                                           b.state, b.t)
+    assert len({float(s.scan.sum()) for s in together}) == 4  # four different places, four different scans
+
+
+def test_step_many_needs_forks_of_one_simulator():
+    from semnav.errors import ConfigError
+    from semnav.sim3d.sim import step_many
+
+    a, b = Sim3D(cross_intersection()), Sim3D(cross_intersection())
+    a.reset(-30.0, 0.0, 0.0)
+    b.reset(-20.0, 0.0, 0.0)
+    with pytest.raises(ConfigError, match="forks"):
+        step_many([a, b], np.zeros((2, 2)))

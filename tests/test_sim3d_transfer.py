@@ -133,3 +133,28 @@ def test_run_transfer_writes_tables(tmp_path):
     data = json.loads((tmp_path / "transfer_table3.json").read_text())
     assert data["trials"] == 1 and data["rows"][0]["cells"]["giveup/short"]["n"] == 1
     assert len(list((tmp_path / "trials").glob("*.json"))) == 6  # resumable: one file per trial
+
+
+def test_batched_stepping_leaves_trial_outcomes_unchanged(bridge_case, monkeypatch):
+    """Two short missions with the semantic navigator (it reads the scan): the cars stepped
+    together (all rays in one Embree call) give the very trials the one-car reference
+    path (`Sim3D.step`, car by car) gives."""
+    import semnav.sim3d.sim as sim3d_sim
+    from semnav.nav.navigator import SemanticNavigator
+
+    _, omap, _ = bridge_case
+    world = make_scenario("bridge", 3)
+    sim = Sim3D(world, Sim3DConfig(lidar=LidarConfig(h_resolution=2.0)))
+    missions = sample_missions(world, "short", 2, seed=4, cfg=MissionConfig(start_clearance=CAR_START_CLEARANCE),
+                               omap=omap)
+    given = [(omap, m.plan) for m in missions]
+
+    def run():
+        methods = [SemanticNavigator.from_defaults() for _ in missions]
+        return run_missions_3d(sim, omap, missions, methods, given, [0, 1])
+
+    batched = run()
+    monkeypatch.setattr(sim3d_sim, "step_many", lambda sims, accels: [s.step(a) for s, a in zip(sims, accels)])
+    reference = run()
+    assert batched == reference
+    assert all(r["path_m"] > 5.0 for r in batched)

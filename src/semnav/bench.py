@@ -15,6 +15,7 @@ BENCHES: dict[str, str] = {
     "train": "semnav.policy.bench:bench_train",
     "pc2scan": "semnav.io.bench:bench_pc2scan",
     "lidar3d": "semnav.sim3d.bench:bench_lidar3d",
+    "sim3d": "semnav.sim3d.bench:bench_sim3d",
     "safety": "semnav.nav.bench:bench_safety",
 }
 

@@ -19,6 +19,10 @@ Two documented departures, both where the ROS code has no defined answer:
 * A point exactly at `angle_max` whose index equals the bin count (the ROS code writes
   one past its array there) is dropped, so every bin is half-open.
 
+With `PointCloudToScanConfig.ground` set (not in ROS; issue 15), the height band is
+measured from the ground estimated under each point (`semnav.sensors.cloud`), so that
+slopes, swells and bumps do not enter it.
+
 `ceil` of the bin count is taken after rounding away float noise of 1e-9 bins, so that a
 full circle of 36 bins of 10 degrees is 36 bins and not 37.
 """
@@ -31,6 +35,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 
 from semnav.errors import ConfigError
+from semnav.sensors.cloud import GroundConfig, height_above_ground, reference_ground_elevation
 from semnav.sensors.scan import ScanSpec
 
 _BIN_COUNT_TOLERANCE = 1e-9  # bins; float noise ignored when counting bins
@@ -52,11 +57,14 @@ class PointCloudToScanConfig:
     range_max: float  # m, farthest planar range kept (inclusive)
     use_inf: bool  # empty bins read +inf (True) or range_max + inf_epsilon (False)
     inf_epsilon: float  # m added to range_max for empty bins when use_inf is off
+    # Not in ROS (issue 15): with a GroundConfig, min_height and max_height are heights above
+    # the ground estimated under each point (semnav.sensors.cloud), not the cloud frame's z.
+    ground: GroundConfig | None = None
 
     def __post_init__(self) -> None:
         values = asdict(self)
         for name, v in values.items():
-            if name != "use_inf" and not math.isfinite(v):
+            if name not in ("use_inf", "ground") and not math.isfinite(v):
                 raise ConfigError(f"PointCloudToScanConfig.{name} must be finite, got {v}")
         if self.max_height < self.min_height:
             raise ConfigError(f"max_height {self.max_height} m is below min_height {self.min_height} m")
@@ -82,7 +90,7 @@ class PointCloudToScanConfig:
 
     @classmethod
     def for_spec(cls, spec: ScanSpec, *, min_height: float, max_height: float,
-                 range_min: float = 0.0) -> "PointCloudToScanConfig":
+                 range_min: float = 0.0, ground: GroundConfig | None = None) -> "PointCloudToScanConfig":
         """Bins centred on the beams of `spec`: bin i spans `spec.angles[i] +- pi / n_beams`.
 
         The height band is the caller's (it depends on where the sensor is mounted). The
@@ -90,25 +98,28 @@ class PointCloudToScanConfig:
         given (a ScanSpec reads [0, range_max]; real sensors want their blind zone here,
         which also drops the all-zero points some drivers publish for "no return"), and
         empty bins read +inf (REP-117 "no return", which `ScanSpec.sanitize` turns into
-        range_max); inf_epsilon is then unused and set to 0."""
+        range_max); inf_epsilon is then unused and set to 0. `ground`: the band is measured
+        from the ground under each point (see the `ground` field)."""
         inc = 2 * math.pi / spec.n_beams
         start = spec.angle_min - inc / 2
         return cls(min_height=min_height, max_height=max_height, angle_min=start,
                    angle_max=start + 2 * math.pi, angle_increment=inc, range_min=range_min,
-                   range_max=spec.range_max, use_inf=True, inf_epsilon=0.0)
+                   range_max=spec.range_max, use_inf=True, inf_epsilon=0.0, ground=ground)
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def _bin_points(points: np.ndarray, cfg: PointCloudToScanConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(kept point indices, their bins, their ranges), vectorised."""
+def _bin_points(points: np.ndarray, cfg: PointCloudToScanConfig, cloud: np.ndarray | None = None,
+                n_clouds: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(kept point indices, their bins, their ranges), vectorised. `cloud`, `n_clouds`: the
+    cloud of each point when several are binned at once (each has its own ground)."""
     pts = np.asarray(points)
     if pts.ndim != 2 or pts.shape[1] < 3:
         raise ValueError(f"points must have shape (N, >=3) holding x, y, z; got {pts.shape}")
     x = pts[:, 0].astype(np.float64)
     y = pts[:, 1].astype(np.float64)
-    z = pts[:, 2].astype(np.float64)
+    z = pts[:, 2].astype(np.float64) if cfg.ground is None else height_above_ground(pts, cfg.ground, cloud, n_clouds)
     # NaN compares False, so NaN heights fail the band test; NaN x or y give a NaN range.
     # sqrt(x^2 + y^2), not np.hypot: 5x faster here, and LiDAR ranges cannot overflow it.
     r = np.sqrt(x * x + y * y)
@@ -145,8 +156,10 @@ def reference_pointcloud_to_ranges(points: np.ndarray, cfg: PointCloudToScanConf
     """Plain per-point loop, line by line the ROS node's callback (plus the two documented
     departures); the fast path is tested against it."""
     out = [math.inf if cfg.use_inf else cfg.range_max + cfg.inf_epsilon] * cfg.n_bins
-    for p in np.asarray(points, dtype=np.float64).tolist():
-        x, y, z = p[0], p[1], p[2]
+    pts = np.asarray(points, dtype=np.float64)
+    ground = (np.zeros(len(pts)) if cfg.ground is None else reference_ground_elevation(pts, cfg.ground)).tolist()
+    for p, g in zip(pts.tolist(), ground):
+        x, y, z = p[0], p[1], p[2] - g
         if math.isnan(x) or math.isnan(y) or math.isnan(z):
             continue
         if z > cfg.max_height or z < cfg.min_height:
@@ -182,6 +195,18 @@ def _check_bins(spec: ScanSpec, cfg: PointCloudToScanConfig) -> None:
         raise ConfigError(f"conversion has {cfg.n_bins} bins of {cfg.angle_increment:.4f} rad; the ScanSpec "
                           f"needs {spec.n_beams} of {inc:.4f} centred on its beams: use "
                           f"PointCloudToScanConfig.for_spec")
+
+
+def pointclouds_to_ranges(points: np.ndarray, cloud: np.ndarray, n_clouds: int,
+                          cfg: PointCloudToScanConfig) -> np.ndarray:
+    """Ranges (n_clouds, n_bins) of many clouds at once: `points` (N, >=3) concatenated,
+    `cloud` (N,) the cloud of each point. Row i equals `pointcloud_to_ranges` of cloud i."""
+    idx, bins, r = _bin_points(points, cfg, cloud, n_clouds)
+    out = np.full(n_clouds * cfg.n_bins, np.inf)
+    np.minimum.at(out, np.asarray(cloud, np.int64)[idx] * cfg.n_bins + bins, r)
+    out[np.isinf(out)] = cfg.empty_value
+    return out.reshape(n_clouds, cfg.n_bins)
+
 
 
 def pointcloud_to_raw_scan(points: np.ndarray, spec: ScanSpec, cfg: PointCloudToScanConfig) -> np.ndarray:

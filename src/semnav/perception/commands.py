@@ -90,6 +90,24 @@ def register(sub) -> None:
     e.add_argument("--no-progress", action="store_true")
     e.set_defaults(func=_eval)
 
+    text = ("the classifier on scans made from 3D LiDAR clouds (32-channel and MID360-like) at the 2D drive's "
+            "poses, macro recall against ground truth beside the 2D figure on the same poses (needs the sim3d extra)")
+    e3 = ps.add_parser("eval3d", help=text, description=text)
+    e3.add_argument("--model", help="model folder (default: the shipped model)")
+    e3.add_argument("--towns", default="suburban,urban,rural",
+                    help="comma-separated held-out sets (default all: suburban seeds 100, 101; urban and rural "
+                         "seeds 0, 1, as eval)")
+    e3.add_argument("--lidar", default="spinning32,mid360", help="comma-separated LiDAR patterns (default both)")
+    e3.add_argument("--robots", type=int_in(1, 256, "robots"), default=32, help="robots per seed, 1 to 256 (default 32)")
+    e3.add_argument("--steps", type=int_in(1, 5000, "steps"), default=500,
+                    help="0.1 s steps per robot, 1 to 5,000 (default 500)")
+    e3.add_argument("--every", type=int_in(1, 5000, "every"), default=5,
+                    help="keep every N-th step's poses, 1 to 5,000 (default 5: 6,400 poses per set)")
+    e3.add_argument("--out", help="also write the result as JSON to this file")
+    e3.add_argument("--json", action="store_true", help="print one JSON object")
+    e3.add_argument("--no-progress", action="store_true")
+    e3.set_defaults(func=_eval3d)
+
     s = ps.add_parser("sweep", help="HDBSCAN parameter sweep on a model's embeddings (table)",
                       description="Refit clusters for each setting; report clusters, noise, purity, recall.")
     s.add_argument("--model", help="model folder whose VAE is reused (default: the shipped model)")
@@ -181,6 +199,37 @@ def _eval(args) -> int:
         print(f"{name:16s} macro recall {m['macro_recall']:.3f}  non-adjacent {m['non_adjacent_share']:.4f}  "
               f"unlabeled {m['unlabeled_share']:.4f}{noise}  ({m['scans']} scans)")
     print(f"written to {args.out}/eval.json, eval.md, eval.csv, confusion_*.png")
+    return 0
+
+
+def _eval3d(args) -> int:
+    import sys
+
+    from semnav.artifacts import atomic_path
+    from semnav.perception.classifier import BehaviorClassifier
+    from semnav.perception.eval3d import Perception3DConfig, evaluate_3d, summary_table
+    from semnav.perception.evaluate import DEFAULT_SETS
+    from semnav.sim3d.lidar import PATTERNS
+
+    by_town = {s.town: s for s in DEFAULT_SETS}
+    towns = [t.strip() for t in args.towns.split(",") if t.strip()]
+    patterns = [p.strip() for p in args.lidar.split(",") if p.strip()]
+    for t in towns:
+        if t not in by_town:
+            raise ConfigError(f"unknown town {t!r} in --towns; expected some of {', '.join(by_town)}")
+    for p in patterns:
+        if p not in PATTERNS:
+            raise ConfigError(f"unknown LiDAR pattern {p!r} in --lidar; expected some of {', '.join(PATTERNS)}")
+    if not towns or not patterns:
+        raise ConfigError("--towns and --lidar must each name at least one entry")
+    cfg = Perception3DConfig(sets=tuple(by_town[t] for t in towns), robots=args.robots, steps=args.steps,
+                             every=args.every, patterns=tuple(patterns))
+    clf = BehaviorClassifier.load(_model_path(args))
+    result = evaluate_3d(clf, cfg, progress=not args.no_progress and sys.stderr.isatty())
+    if args.out:
+        with atomic_path(args.out) as tmp:
+            Path(tmp).write_text(json.dumps(result, indent=1) + "\n")
+    print(json.dumps(result) if args.json else "\n".join(summary_table(result)))
     return 0
 
 

@@ -1,5 +1,6 @@
 """`semnav bench lidar3d`: 3D LiDAR ray casting speed, Embree against plain references
-measured in the same run.
+measured in the same run; `semnav bench sim3d`: many cars stepped together against the
+same cars stepped one by one.
 
 - small scene (the faces within 12 m of a point on a road): Embree against the numpy
   brute-force Moller-Trumbore caster, same rays, with their largest disagreement;
@@ -93,4 +94,40 @@ def bench_lidar3d(quick: bool = False) -> dict:
         sim.step(np.array([0.5, 0.0]))
     out["sim3d_steps_per_s"] = round(steps / (time.perf_counter() - t0), 1)
     out["sim3d_rays_per_step"] = int(len(directions(sim.cfg.lidar)))
+    return out
+
+
+def bench_sim3d(quick: bool = False) -> dict:
+    """Car-steps/s of the 3D simulator for 1, 16 and 64 cars in the rural town (32-channel
+    LiDAR, 11,520 rays per car and step): `step_many` (every car's rays in one Embree call,
+    clouds converted in one pass) against `Sim3D.step` car by car, the same cars from the
+    same starts in the same run, with the largest scan difference between the two."""
+    from semnav.sim3d.sim import Sim3D, step_many
+
+    world = make_town("rural", 0)
+    base = Sim3D(world)
+    starts = []
+    for route in world.routes:  # spread along the roads, heading along them
+        for f in np.linspace(0.05, 0.95, 8):
+            a, b = (np.asarray(route.interpolate(f + d, normalized=True).coords[0]) for d in (0.0, 0.01))
+            starts.append((a[0], a[1], float(np.arctan2(*(b - a)[::-1]))))
+    out = {"machine": f"{platform.machine()} {os.cpu_count()} cpus", "world": "rural seed 0",
+           "rays_per_car_step": int(len(directions(base.cfg.lidar))), "cars": {}}
+    for n in (1, 16, 64):
+        steps = 2 if quick else max(5, 320 // n)
+        accel = np.tile([0.5, 0.1], (n, 1))
+        rates, scans = {}, {}
+        for mode in ("batched", "one_by_one"):
+            sims = [base.fork(i) for i in range(n)]
+            for s, p in zip(sims, starts[:n] if n <= len(starts) else starts * (n // len(starts) + 1)):
+                s.reset(*p)
+            t0 = time.perf_counter()
+            for _ in range(steps):
+                got = step_many(sims, accel) if mode == "batched" else [s.step(a) for s, a in zip(sims, accel)]
+            rates[mode] = n * steps / (time.perf_counter() - t0)
+            scans[mode] = np.stack([g.scan for g in got])
+        out["cars"][str(n)] = {"steps": steps, "batched_car_steps_per_s": round(rates["batched"], 1),
+                               "one_by_one_car_steps_per_s": round(rates["one_by_one"], 1),
+                               "ratio": round(rates["batched"] / rates["one_by_one"], 2),
+                               "max_scan_diff_m": float(np.abs(scans["batched"] - scans["one_by_one"]).max())}
     return out

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import shapely
 
+from semnav.sensors.cloud import height_above_ground
 from semnav.sim3d.lidar import AGENT_KIND
 from semnav.sim3d.scene import FACE_KIND_ID, FACE_KINDS, crop_scene
 from semnav.sim3d.sim import Sim3D, Sim3DConfig
@@ -75,7 +76,8 @@ def save_scene_figure(path: str | Path, town: str = "rural", seed: int = 0, radi
     pts, kinds = step.cloud.points, step.cloud.kinds
     conv = cfg.lidar.scan_conversion(cfg.spec)
     planar = np.hypot(pts[:, 0], pts[:, 1])
-    band = (pts[:, 2] >= conv.min_height) & (pts[:, 2] <= conv.max_height) & (planar <= cfg.spec.range_max)
+    height = pts[:, 2] if conv.ground is None else height_above_ground(pts, conv.ground)
+    band = (height >= conv.min_height) & (height <= conv.max_height) & (planar <= cfg.spec.range_max)
     ax2 = fig.add_subplot(1, 3, 2, projection="3d")
     far = planar <= 25
     sc = ax2.scatter(pts[far & ~band, 0], pts[far & ~band, 1], pts[far & ~band, 2], c=pts[far & ~band, 2],

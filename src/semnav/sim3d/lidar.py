@@ -16,20 +16,31 @@ agents (pedestrians, carts: vertical cylinders on the ground) are intersected
 analytically in the same call, and the nearer hit wins. `BruteForceCaster` is the plain
 numpy Moller-Trumbore reference the fast path is tested against (small scenes only).
 
-The scan: points are kept in a height band relative to the sensor (by default 0.3-2.5 m
-above the ground under the sensor, so the ground, water and roofs are dropped while
-fences, railings, clutter, walls and people are kept) and binned by
-`semnav.io.pc2scan.pointcloud_to_scan`, i.e. with pointcloud_to_laserscan semantics.
+The scan: points are kept in a height band (by default 0.3-2.5 m) above the ground
+estimated under each point (`semnav.sensors.cloud`, issue 15), so the ground, water and
+roofs are dropped while fences, railings, clutter, walls and people are kept, on slopes,
+swells and bumps as on flat ground; then binned by `semnav.io.pc2scan.pointcloud_to_ranges`,
+i.e. with pointcloud_to_laserscan semantics, each beam reading the nearest return within
+`beam_width` (2 deg) of its direction, as the 2D simulator's single-ray beams do
+(`LidarConfig.beam_stride`). `ground_relative=False` gives the band of issue 8 instead:
+fixed in the sensor frame, above the ground under the sensor; `beam_width=None` the nearest
+return over the beam's whole bin.
+
+Many cars in one scene: `capture_many` casts every car's rays in one Embree call and
+`clouds_to_scans` converts all their clouds at once; `Lidar3D.capture` and
+`cloud_to_scan` (one car) are the reference they are tested against.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from semnav.errors import ConfigError, SemnavError
-from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
+from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_ranges, pointclouds_to_ranges
+from semnav.sensors.cloud import GroundConfig
 from semnav.sensors.scan import ScanSpec
 from semnav.sim3d.scene import FACE_KIND_ID, Scene3D
 
@@ -51,7 +62,9 @@ class LidarConfig:
     max_range: float = 40.0  # m, farther surfaces give no return
     range_noise: float = 0.02  # m, standard deviation of Gaussian range noise (0 turns it off)
     mount_height: float = 1.7  # m, sensor above the ground under the vehicle's centre
-    band: tuple[float, float] = (0.3, 2.5)  # m above the ground under the sensor kept for the scan
+    band: tuple[float, float] = (0.3, 2.5)  # m above the ground kept for the scan
+    ground_relative: bool = True  # band above the ground under each point (issue 15); False: under the sensor
+    beam_width: float | None = 2.0  # deg of azimuth around each beam whose nearest return it reads; None: its whole bin
 
     def __post_init__(self) -> None:
         if self.pattern not in PATTERNS:
@@ -62,6 +75,8 @@ class LidarConfig:
             raise ConfigError("LidarConfig needs max_range > 0 m and range_noise >= 0 m")
         if not self.band[0] < self.band[1]:
             raise ConfigError(f"LidarConfig.band must be (low, high) metres with low < high, got {self.band}")
+        if self.beam_width is not None and not 0 < self.beam_width <= 360:
+            raise ConfigError(f"LidarConfig.beam_width must be None or in (0, 360] deg, got {self.beam_width}")
 
     @classmethod
     def preset(cls, pattern: str) -> "LidarConfig":
@@ -74,9 +89,39 @@ class LidarConfig:
         return cls(pattern=pattern)
 
     def scan_conversion(self, spec: ScanSpec) -> PointCloudToScanConfig:
-        """The pointcloud_to_laserscan parameters for `spec`, with the band in the sensor frame."""
+        """The pointcloud_to_laserscan parameters for `spec`: the band above the ground
+        estimated under each point (the ground under the sensor at -mount_height in its
+        frame), or with `ground_relative` off, the band in the sensor frame."""
+        if self.ground_relative:
+            return PointCloudToScanConfig.for_spec(spec, min_height=self.band[0], max_height=self.band[1],
+                                                   ground=GroundConfig(sensor_ground_z=-self.mount_height))
         return PointCloudToScanConfig.for_spec(spec, min_height=self.band[0] - self.mount_height,
                                                max_height=self.band[1] - self.mount_height)
+
+    def beam_stride(self, spec: ScanSpec) -> int:
+        """How many window widths fit between two beams of `spec` (1: the whole bin).
+
+        The 2D simulator's beams are single rays, and the 2D-trained perception reads them so;
+        the nearest return over a whole 10 deg bin (pointcloud_to_laserscan with one bin per
+        beam) reads a wall met at an angle, or a corner, nearer than the ray does, and costs
+        the classifier 10-20 points of macro recall (docs/RESULTS.md, issue 15). So a beam
+        reads its nearest return within `beam_width` of its direction, the window widened to
+        hold at least two firing columns of a spinning LiDAR and 20 points of a mid360 frame
+        (on average), so that no beam is left unsampled (read as free space it never saw)."""
+        if self.beam_width is None:
+            return 1
+        floor = 2 * self.h_resolution if self.pattern == "spinning32" else 360.0 * 20 / self.mid360_points
+        width = max(self.beam_width, floor)
+        return max(1, int(np.floor(360.0 / spec.n_beams / width + 1e-9)))
+
+    def beam_conversion(self, spec: ScanSpec) -> tuple[PointCloudToScanConfig, int]:
+        """(conversion, stride): the band of `scan_conversion` over `stride` times as many
+        bins, centred on finer beams; every `stride`-th bin is centred on a beam of `spec`,
+        and those bins are its scan (see `beam_stride`)."""
+        k = self.beam_stride(spec)
+        fine = ScanSpec(n_beams=spec.n_beams * k, range_max=spec.range_max, angle_min=spec.angle_min,
+                        invalid_fill=spec.invalid_fill)
+        return self.scan_conversion(fine), k
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -279,11 +324,72 @@ class Lidar3D:
         return Cloud(dirs_s * t[:, None], kinds)
 
 
-def cloud_to_scan(cloud: Cloud | np.ndarray, spec: ScanSpec, cfg: LidarConfig) -> np.ndarray:
+def cloud_to_scan(cloud: Cloud | np.ndarray, spec: ScanSpec, cfg: LidarConfig,
+                  return_index: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """The ScanSpec scan (n_beams,) float32 of one sensor-frame cloud, through
-    pointcloud_to_laserscan semantics with the height band of `cfg`."""
+    pointcloud_to_laserscan semantics with the height band of `cfg`, each beam the nearest
+    return within its window (`LidarConfig.beam_conversion`). A beam with no return in the
+    band reads +inf (REP-117 no return), hence range_max. With `return_index`, also the
+    index (n_beams,) of the point that set each beam (-1: none)."""
     points = cloud.points if isinstance(cloud, Cloud) else cloud
-    return pointcloud_to_scan(points, spec, cfg.scan_conversion(spec))
+    conv, k = cfg.beam_conversion(spec)
+    ranges, winner = pointcloud_to_ranges(points, conv, return_index=True)
+    scan = spec.sanitize(ranges[::k]).astype(np.float32)
+    return (scan, winner[::k]) if return_index else scan
+
+
+def capture_many(lidars: Sequence["Lidar3D"], positions: Sequence[np.ndarray], rotations: Sequence[np.ndarray],
+                 cylinders: Sequence[np.ndarray | None] | None = None) -> list[Cloud]:
+    """One frame from each of many LiDARs looking into the same scene, all rays in one call
+    of the shared caster. Cloud i equals `lidars[i].capture(positions[i], rotations[i],
+    cylinders[i])` (same rays, same noise from each LiDAR's own generator, same frame
+    counter advance). The LiDARs must share one caster and one config (`Sim3D.fork`)."""
+    n = len(lidars)
+    if n == 0:
+        return []
+    first = lidars[0]
+    if any(lid.caster is not first.caster or lid.cfg != first.cfg for lid in lidars):
+        raise ConfigError("capture_many needs LiDARs that share one ray caster and one LidarConfig "
+                          "(forks of one Sim3D); capture them one by one otherwise")
+    cylinders = [None] * n if cylinders is None else list(cylinders)
+    dirs_s, dirs_w = [], []
+    for lid, rot in zip(lidars, rotations):
+        d = lid._fixed if lid._fixed is not None else directions(lid.cfg, lid.frame)
+        lid.frame += 1
+        dirs_s.append(d)
+        dirs_w.append(d @ np.asarray(rot, np.float64).T)
+    counts = np.array([len(d) for d in dirs_s])
+    origins = [np.asarray(p, np.float64) for p in positions]
+    t_all, face_all = first.caster.cast(np.repeat(np.asarray(origins), counts, axis=0), np.concatenate(dirs_w))
+    kinds_all = np.where(face_all >= 0, first.scene.face_kind[np.maximum(face_all, 0)], -1).astype(np.int64)
+    out = []
+    for lid, origin, d_s, d_w, cyl, t, kinds in zip(lidars, origins, dirs_s, dirs_w, cylinders,
+                                                    np.split(t_all, np.cumsum(counts)[:-1]),
+                                                    np.split(kinds_all, np.cumsum(counts)[:-1])):
+        if cyl is not None and len(cyl):
+            near = np.hypot(cyl[:, 0] - origin[0], cyl[:, 1] - origin[1]) < lid.cfg.max_range + 2.0
+            t_agent = cast_cylinders(origin, d_w, cyl[near])
+            agent = t_agent < t
+            t = np.where(agent, t_agent, t)
+            kinds = np.where(agent, AGENT_KIND, kinds)
+        keep = t <= lid.cfg.max_range
+        t, kinds, d_s = t[keep], kinds[keep], d_s[keep]
+        if lid.cfg.range_noise > 0:
+            t = t + lid.rng.normal(0.0, lid.cfg.range_noise, size=len(t))
+        out.append(Cloud(d_s * t[:, None], kinds))
+    return out
+
+
+def clouds_to_scans(clouds: Sequence[Cloud | np.ndarray], spec: ScanSpec, cfg: LidarConfig) -> np.ndarray:
+    """Scans (n_clouds, n_beams) float32 of many sensor-frame clouds in one pass (each with
+    its own ground estimate); row i equals `cloud_to_scan(clouds[i], spec, cfg)`."""
+    points = [c.points if isinstance(c, Cloud) else np.asarray(c) for c in clouds]
+    if not points:
+        return np.zeros((0, spec.n_beams), np.float32)
+    conv, k = cfg.beam_conversion(spec)
+    cloud = np.repeat(np.arange(len(points)), [len(p) for p in points])
+    ranges = pointclouds_to_ranges(np.concatenate(points), cloud, len(points), conv)
+    return spec.sanitize(ranges[:, ::k]).astype(np.float32)
 
 
 def rays_per_frame(cfg: LidarConfig) -> int:

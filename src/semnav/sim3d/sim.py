@@ -15,19 +15,25 @@ The tracking controller turns the acceleration into steering and throttle.
 An episode ends (the caller's decision) on a collision: the body box touching an obstacle
 triangle or a moving agent, or a wheel over water. Ground-truth behaviour labels come
 from the 2D world's labeller at the car's centre and heading.
+
+Many cars in one scene (forks of one `Sim3D`) step together with `step_many`: every car's
+rays in one Embree call, all clouds converted and labelled in one pass. `Sim3D.step`, one
+car at a time, is the reference it is tested against (identical steps).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from semnav.errors import ConfigError
 from semnav.sensors.scan import ScanSpec
 from semnav.sim.car import CarConfig, CarState, ControllerConfig, TrackingController, step_bicycle
 from semnav.sim.labeller import GroundTruthLabeller
 from semnav.sim3d.collision import CollisionChecker
-from semnav.sim3d.lidar import Cloud, Lidar3D, LidarConfig, cloud_to_scan
+from semnav.sim3d.lidar import Cloud, Lidar3D, LidarConfig, capture_many, cloud_to_scan, clouds_to_scans
 from semnav.sim3d.scene import Scene3D, SceneConfig, build_scene
 from semnav.sim3d.chassis import chassis_frame
 from semnav.world.clutter import DynamicAgents
@@ -138,3 +144,38 @@ class Sim3D:
         self.state = step_bicycle(self.state, steer, a_long, self.cfg.car)
         self.t += self.cfg.car.dt
         return self.observe()
+
+
+def observe_many(sims: Sequence[Sim3D]) -> list[Step3D]:
+    """`sim.observe()` for each of many forks of one Sim3D, their LiDARs cast together
+    (`capture_many`), their clouds converted and their labels drawn in one pass each.
+    Step i equals `sims[i].observe()`."""
+    if not sims:
+        return []
+    cfg = sims[0].cfg
+    if any(s.cfg != cfg or s.scene is not sims[0].scene for s in sims):
+        raise ConfigError("observe_many needs forks of one Sim3D (one scene, one config); step them one by one otherwise")
+    disks_at: dict[tuple[int, float], np.ndarray] = {}  # the agents at one time, drawn once
+    disks = [disks_at.setdefault((id(s.dynamic), s.t), s.disks()) for s in sims]
+    poses = [s.sensor_pose() for s in sims]
+    clouds = capture_many([s.lidar for s in sims], [p for p, _ in poses], [r for _, r in poses],
+                          [agent_cylinders(d, s.scene) for d, s in zip(disks, sims)])
+    scans = clouds_to_scans(clouds, cfg.spec, cfg.lidar)
+    states = [s.state for s in sims]
+    behaviours = sims[0].labeller(np.array([[st.x, st.y] for st in states]), np.array([st.yaw for st in states]))
+    out = []
+    for s, st, d, scan, cloud, b in zip(sims, states, disks, scans, clouds, behaviours):
+        collided = s.collision.obstacle_hits(st).size > 0 or s.collision.hits_agents(st, d)
+        out.append(Step3D(scan, cloud, int(b), bool(collided), s.collision.in_water(st), st, st.velocity(cfg.car), s.t))
+    return out
+
+
+def step_many(sims: Sequence[Sim3D], accels: np.ndarray) -> list[Step3D]:
+    """`sims[i].step(accels[i])` for each of many forks of one Sim3D, observed together
+    (`observe_many`): every car's rays in one Embree call."""
+    accels = np.asarray(accels, np.float64).reshape(len(sims), 2)
+    for s, a in zip(sims, accels):
+        steer, a_long = s.controller.command(a, s.state)
+        s.state = step_bicycle(s.state, steer, a_long, s.cfg.car)
+        s.t += s.cfg.car.dt
+    return observe_many(sims)

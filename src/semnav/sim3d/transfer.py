@@ -182,8 +182,11 @@ def run_missions_3d(sim: Sim3D, omap: OverheadMap, missions: Sequence[Mission], 
                     distortion: str = SKEW30) -> list[dict]:
     """Drive many missions of one world in lockstep, one car each (forks of `sim`, sharing
     its scene and ray caster), so that methods with a batched `act_batch` (the semantic
-    navigator) classify and act for all cars in one call per step. `omap`: the true map of
-    the missions' routes, for the judge."""
+    navigator) classify and act for all cars in one call per step, and the cars step
+    together (`semnav.sim3d.sim.step_many`: all their rays in one Embree call). `omap`: the
+    true map of the missions' routes, for the judge."""
+    from semnav.sim3d.sim import step_many
+
     n = len(missions)
     for m in missions:
         check_plan_on_map(m.plan, omap)
@@ -219,16 +222,15 @@ def run_missions_3d(sim: Sim3D, omap: OverheadMap, missions: Sequence[Mission], 
             accel = np.asarray(act_batch([methods[i] for i in going], obs), float).reshape(len(going), 2)
         else:
             accel = np.array([methods[i].act(o) for i, o in zip(going, obs)], float).reshape(len(going), 2)
-        active = []
-        for i, a in zip(going, accel):
-            if methods[i].status is not Status.RUNNING:
-                continue
-            before = steps[i].state
-            steps[i] = sims[i].step(a)
-            paths[i] += float(np.hypot(steps[i].state.x - before.x, steps[i].state.y - before.y))
-            behaviours[i].append(steps[i].behaviour)
-            positions[i].append((steps[i].state.x, steps[i].state.y))
-            active.append(i)
+        active = [i for i in going if methods[i].status is Status.RUNNING]
+        a_run = np.array([a for i, a in zip(going, accel) if methods[i].status is Status.RUNNING]).reshape(-1, 2)
+        before = [steps[i].state for i in active]
+        # Every running car's rays in one Embree call (issue 15, point 5); identical to sims[i].step(a).
+        for i, b, st in zip(active, before, step_many([sims[i] for i in active], a_run)):
+            steps[i] = st
+            paths[i] += float(np.hypot(st.state.x - b.x, st.state.y - b.y))
+            behaviours[i].append(st.behaviour)
+            positions[i].append((st.state.x, st.state.y))
         k += 1
     out = []
     for i, m in enumerate(missions):
