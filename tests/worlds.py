@@ -29,3 +29,12 @@ def building_field():
     graph.roads = [RoadSpec(0, 1, 8.0)]
     graph.fields = [FieldSpec(1, 100.0, BuildingSpec(20.0, 10.0, 0.0))]
     return build_world(graph, "building-test", 0, np.random.default_rng(0))
+
+
+def raw_town(name: str, seed: int):
+    """The town as drawn, before any repair (the generator's first draw; tests of the
+    repair and of the command line on a world that needs one)."""
+    from semnav.world.towns import TOWN_STYLES, TOWNS, _grid_graph
+
+    rng = np.random.default_rng([seed, TOWNS.index(name)])
+    return build_world(_grid_graph(TOWN_STYLES[name], rng), name=name, seed=seed, rng=rng)

@@ -172,11 +172,11 @@ def inputs(tmp_path_factory):
     root = tmp_path_factory.mktemp("bad_inputs")
     for name, content in WORLD_FILES.items():
         if content == "overlay":
-            from test_world_generators import _raw_town
+            from worlds import raw_town
 
             from semnav.world.geojson import world_to_geojson
 
-            content = world_to_geojson(_raw_town("urban", 5))
+            content = world_to_geojson(raw_town("urban", 5))
         _write(root / f"world-{name}.geojson", content)
     for name, content in MAP_FILES.items():
         _write(root / f"map-{name}.geojson", content)

@@ -7,10 +7,10 @@ import pytest
 import shapely
 
 from semnav.maps.overhead import OverheadMap
-from semnav.world.builder import build_world
 from semnav.world.scenarios import SCENARIOS, make_scenario
-from semnav.world.towns import TOWN_STYLES, TOWNS, _grid_graph, make_town
+from semnav.world.towns import TOWNS, make_town
 from semnav.world.validate import geometry_problems, repair_world
+from worlds import raw_town
 
 SEEDS = range(100)
 
@@ -36,16 +36,8 @@ def test_every_scenario_seed_builds_world_and_overhead_map(kind):
         assert OverheadMap.from_world(world).segments, (kind, seed)
 
 
-def _raw_town(name: str, seed: int):
-    """The town as drawn, before any repair (the generator's first draw)."""
-    import numpy as np
-
-    rng = np.random.default_rng([seed, TOWNS.index(name)])
-    return build_world(_grid_graph(TOWN_STYLES[name], rng), name=name, seed=seed, rng=rng)
-
-
 def test_a_valid_world_is_returned_untouched():
-    world = _raw_town("suburban", 0)
+    world = raw_town("suburban", 0)
     assert not geometry_problems(world)
     assert repair_world(world) == (world, [])
     assert make_town("suburban", 0).regions == world.regions  # same numbers, not a snapped copy
@@ -53,7 +45,7 @@ def test_a_valid_world_is_returned_untouched():
 
 def test_urban_5_is_repaired_by_a_millimetre_snap():
     """urban 5 used to end in a TopologyException in OverheadMap.from_world (issue 17)."""
-    raw = _raw_town("urban", 5)
+    raw = raw_town("urban", 5)
     problems = geometry_problems(raw)
     assert problems and "intersection_arm" in problems[0]
     with pytest.raises(shapely.errors.GEOSException):
