@@ -13,8 +13,9 @@ from semnav.maps.overhead import OverheadMap  # noqa: E402
 from semnav.nav.method import Status  # noqa: E402
 from semnav.sim3d.lidar import LidarConfig  # noqa: E402
 from semnav.sim3d.sim import Sim3D, Sim3DConfig  # noqa: E402
-from semnav.sim3d.transfer import (CAR_START_CLEARANCE, baseline_method, condition_world, run_mission_3d,  # noqa: E402
-                                   run_missions_3d, run_transfer)
+from semnav.maps.distortions import TABLE1_CONDITIONS  # noqa: E402
+from semnav.sim3d.transfer import (CAR_START_CLEARANCE, baseline_method, condition_missions,  # noqa: E402
+                                   condition_world, given_map_and_plan, run_mission_3d, run_missions_3d, run_transfer)
 from semnav.world.scenarios import make_scenario  # noqa: E402
 
 # The baseline does not read the scan: a coarse LiDAR keeps these runs short.
@@ -158,3 +159,27 @@ def test_batched_stepping_leaves_trial_outcomes_unchanged(bridge_case, monkeypat
     reference = run()
     assert batched == reference
     assert all(r["path_m"] > 5.0 for r in batched)
+
+
+def test_table1_in_3d_runs_the_twelve_distortions_and_shares_the_skew30_missions(tmp_path):
+    tables = run_transfer({"giveup": _give_up}, tables=("table1", "table3"), trials=1, seed=0, workers=1,
+                          out=tmp_path, cfg=COARSE, progress=False)
+    assert [r["condition"] for r in tables["table1"]] == [d.name for d in TABLE1_CONDITIONS]
+    # 12 distortions in suburban + static and dynamic clutter at skew:30, 2 plans each;
+    # suburban at skew:30 is a cell of both tables (and of Table II), run once.
+    assert len(list((tmp_path / "trials").glob("*.json"))) == (12 + 2) * 2
+    row = {r["condition"]: r for r in tables["table1"]}["skew:30"]
+    assert row["cells"] == {r["condition"]: r for r in tables["table3"]}["original"]["cells"]
+    data = json.loads((tmp_path / "transfer_table1.json").read_text())
+    assert data["rows"][0]["cells"]["giveup/short"]["reasons"] == {"method_failed": 1}
+    assert "Table I (map distortions, suburban)" in (tmp_path / "transfer_table1.md").read_text()
+
+
+def test_each_row_draws_its_own_distortion_of_the_given_map():
+    _, omap, _ = condition_world("suburban")
+    mission = condition_missions("suburban", "short", 0, 1)[0]
+    maps = {d: given_map_and_plan(omap, mission, 0, 0, distortion=d)[0] for d in ("rotation:45", "skew:30", "none")}
+    centre = {d: np.mean([s.centroid for s in m.segments], axis=0) for d, m in maps.items()}
+    true = np.mean([s.centroid for s in omap.segments], axis=0)
+    assert np.allclose(centre["none"], true)
+    assert not np.allclose(centre["rotation:45"], centre["skew:30"])

@@ -193,7 +193,7 @@ class SemanticNavigator:
     def from_defaults(cls, config: NavigatorConfig = NavigatorConfig()) -> "SemanticNavigator":
         """The navigator on the shipped perception model and landmark policies (loaded once
         per process and shared: they hold no per-mission state)."""
-        return cls(*_default_models(), config)
+        return cls(*default_models(), config)
 
     # --- Method interface ----------------------------------------------------------------
     def reset(self, overhead_map: OverheadMap | None, plan: Plan, start_yaw: float = 0.0) -> None:
@@ -729,7 +729,8 @@ def past_facade_middle(scan: np.ndarray, spec: ScanSpec, max_offset: float = 6.0
 
 
 @lru_cache(maxsize=1)
-def _default_models():
+def default_models():
+    """(classifier, {landmark: policy}): the shipped perception model and disk policies."""
     import torch
 
     from semnav.perception.classifier import default_classifier

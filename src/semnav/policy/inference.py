@@ -32,6 +32,9 @@ MAX_WIDTH = 4096  # units per layer (and observation size) a loaded config may a
 EVAL_SEED_BASE = 10_000_000  # held-out worlds: training pools use seeds 100000 * (seed + 1) + i
 
 
+AGENT_FOLDERS = {"disk": "policy", "car": "policy_car"}  # agent -> folder of its shipped policies
+
+
 class TransitionPolicy:
     """A landmark's DGPPO actor: state -> world-frame acceleration, deterministic."""
 
@@ -60,11 +63,14 @@ class TransitionPolicy:
         return cls(actor, cfg.env, manifest)
 
     @classmethod
-    def load_default(cls, landmark: str) -> TransitionPolicy:
-        """The policy shipped in semnav/models/policy/<landmark>/."""
+    def load_default(cls, landmark: str, agent: str = "disk") -> TransitionPolicy:
+        """The policy shipped for `agent` in semnav/models/policy/<landmark>/ (the disk
+        robot) or semnav/models/policy_car/<landmark>/ (the car)."""
         if landmark not in LANDMARKS:
             raise ConfigError(f"unknown landmark {landmark!r}; expected one of {', '.join(LANDMARKS)}")
-        folder = resources.files("semnav") / "models" / "policy" / landmark
+        if agent not in AGENT_FOLDERS:
+            raise ConfigError(f"unknown agent {agent!r}; expected one of {', '.join(AGENT_FOLDERS)}")
+        folder = resources.files("semnav") / "models" / AGENT_FOLDERS[agent] / landmark
         return cls.load(Path(str(folder)))
 
     @classmethod

@@ -10,7 +10,7 @@ from pathlib import Path
 from semnav.cliutil import int_in, seed_int
 from semnav.errors import ConfigError
 
-MAX_TRIALS = 1000  # missions per cell: the paper's 10 take about an hour here
+MAX_TRIALS = 1000  # missions per cell
 MAX_WORKERS = 64
 
 
@@ -18,17 +18,20 @@ def register_transfer(what) -> None:
     """Add `transfer` to the `semnav reproduce` subcommands."""
     from semnav.sim3d.transfer import METHODS
 
-    text = ("Tables II and III again in 3D: a car-like robot with a 32-channel LiDAR, the 2D-trained models, "
-            "no retraining (needs the sim3d extra)")
+    text = ("Tables I, II and III again in 3D: a car-like robot with a 32-channel LiDAR, on models trained in 2D "
+            "only (needs the sim3d extra)")
     q = what.add_parser("transfer", help=text, description=text)
     q.add_argument("--out", default="results/transfer", help="output folder (default results/transfer)")
-    q.add_argument("--tables", default="table2,table3", help="comma-separated: table2, table3 (default both)")
-    q.add_argument("--trials", type=int_in(1, MAX_TRIALS), default=10,
-                   help=f"missions per cell, 1 to {MAX_TRIALS} (default 10, as the paper)")
+    q.add_argument("--tables", default="table1,table2,table3",
+                   help="comma-separated: table1, table2, table3 (default all three)")
+    q.add_argument("--trials", type=int_in(1, MAX_TRIALS), default=50,
+                   help=f"missions per cell, 1 to {MAX_TRIALS} (default 50; the paper ran 10)")
     q.add_argument("--seed", type=seed_int, default=0, help="mission seed, 0 to 2^63-1 (default 0)")
     q.add_argument("--workers", type=int_in(1, MAX_WORKERS), default=None,
                    help=f"local worker processes, 1 to {MAX_WORKERS} (default: all cores, {os.cpu_count()})")
-    q.add_argument("--methods", default=",".join(METHODS), help=f"comma-separated (default {','.join(METHODS)})")
+    q.add_argument("--methods", default="semantic,baseline",
+                   help=f"comma-separated, of {', '.join(METHODS)} (default semantic,baseline; semantic-disk is "
+                        "the navigator on the disk robot's policies)")
     q.add_argument("--lidar", choices=("spinning32", "mid360"), default="spinning32", help="LiDAR pattern")
     q.set_defaults(func=run_transfer_command)
 
@@ -80,3 +83,4 @@ def run_figure(args) -> int:
         save_scene_figure(tmp, args.town, args.seed, cfg=cfg)
     print(args.out)
     return 0
+

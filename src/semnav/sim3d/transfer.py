@@ -1,14 +1,20 @@
-"""`reproduce transfer`: the paper's Tables II and III run again in 3D, with a car-like
-robot and a 3D LiDAR, on the 2D-trained models with no retraining (issue 8, part 4;
-paper IV-D and IV-E).
+"""`reproduce transfer`: the paper's Tables I, II and III run again in 3D, with a car-like
+robot and a 3D LiDAR, on models trained in 2D only (issues 8 and 15; paper IV-C to IV-E).
 
-Conditions (every one with 30 degrees of perspective skew on the overhead map, as in
-the paper):
+Conditions:
 
-- Table II, generalisation: the suburban (training), urban and rural towns;
-- Table III, clutter: the suburban town original, with static clutter boxes, and with
-  static clutter plus moving agents (pedestrians and carts, as cylinders in 3D).
-  Table III's "original" column is Table II's suburban cell (the same missions).
+- Table I, map distortions: the suburban town, the twelve distortions of the 2D Table I;
+- Table II, generalisation (30 deg perspective skew on the map, as in the paper): the
+  suburban (training), urban and rural towns;
+- Table III, clutter (30 deg skew): the suburban town original, with static clutter boxes,
+  and with static clutter plus moving agents (pedestrians and carts, as cylinders in 3D).
+  Table III's "original" column and Table I's skew:30 row are Table II's suburban cell
+  (the same missions).
+
+Methods (`METHODS`): `semantic`, the navigator on the car's own policies (fine-tuned for
+the car in the 2D simulator, `semnav/models/policy_car/`) with the car's swept-arc safety
+filter; `semantic-disk`, the same navigator on the disk robot's policies, to measure what
+the car's policies add; `baseline`, waypoints + pure pursuit.
 
 What changes from the 2D runs is the robot and its senses, not the method: a kinematic
 bicycle (`semnav.sim.car`) driven by the tracking controller from the method's
@@ -36,10 +42,11 @@ from pathlib import Path
 import numpy as np
 
 from semnav.errors import ConfigError
+from semnav.experiments import paper as paper_tables
 from semnav.experiments.judge import judge
 from semnav.experiments.records import run_record, shipped_models
 from semnav.experiments.reproduce import cell_notes, cell_stats, write_table_files
-from semnav.maps.distortions import DistortionConfig, distort_map, parse_distortions
+from semnav.maps.distortions import TABLE1_CONDITIONS, DistortionConfig, distort_map, parse_distortions
 from semnav.maps.missions import Mission, MissionConfig, sample_missions
 from semnav.maps.overhead import OverheadMap
 from semnav.maps.plan import Plan, check_plan_on_map
@@ -64,43 +71,69 @@ CONDITIONS: dict[str, tuple[str, str]] = {
     "static": ("suburban", "static"),
     "dynamic": ("suburban", "dynamic"),
 }
-TABLES: dict[str, tuple[tuple[str, str], ...]] = {  # table -> ((column label, condition), ...)
-    "table2": (("suburban", "suburban"), ("urban", "urban"), ("rural", "rural")),
-    "table3": (("original", "suburban"), ("static", "static"), ("dynamic", "dynamic")),
+# table -> ((row label, condition, distortion of the given map), ...)
+TABLES: dict[str, tuple[tuple[str, str, str], ...]] = {
+    "table1": tuple((d.name, "suburban", d.name) for d in TABLE1_CONDITIONS),
+    "table2": (("suburban", "suburban", SKEW30), ("urban", "urban", SKEW30), ("rural", "rural", SKEW30)),
+    "table3": (("original", "suburban", SKEW30), ("static", "static", SKEW30), ("dynamic", "dynamic", SKEW30)),
 }
+TITLES = {"table1": "Table I (map distortions, suburban)", "table2": "Table II (generalisation to new towns)",
+          "table3": "Table III (clutter)"}
 # name -> "module:function" making a fresh Method; importable by name in worker processes.
 METHODS: dict[str, str] = {
     "semantic": "semnav.sim3d.transfer:semantic_method",
+    "semantic-disk": "semnav.sim3d.transfer:semantic_disk_method",
     "baseline": "semnav.sim3d.transfer:baseline_method",
 }
-# The paper's 3D (CARLA) numbers, semantic method only: {table: {column: (short, long)}}.
-PAPER = {"table2": {"suburban": (0.90, 0.70), "urban": (0.80, 0.70), "rural": (0.70, 0.60)},
+SEMANTIC = ("semantic", "semantic-disk")
+# The paper's 3D (CARLA) numbers, semantic method only: {table: {row: (short, long)}}.
+PAPER = {"table1": {d: (v[0], v[2]) for d, v in paper_tables.TABLE1.items()},
+         "table2": {"suburban": (0.90, 0.70), "urban": (0.80, 0.70), "rural": (0.70, 0.60)},
          "table3": {"original": (0.90, 0.70), "static": (0.80, 0.70), "dynamic": (0.60, 0.40)}}
 
 
-@lru_cache(maxsize=1)
-def _semantic_models():
-    """(classifier, policies, fingerprint): the navigator's shipped models (loaded once per
-    process, with its thread settings) and which files they were."""
-    from semnav.nav.navigator import _default_models
+def cell_condition(condition: str, distortion: str) -> str:
+    """The sweep's name for missions in `condition` on a map with `distortion`: the
+    condition alone for the 30 deg skew (so the tables share those missions)."""
+    return condition if distortion == SKEW30 else f"{condition}@{distortion}"
+
+
+@lru_cache(maxsize=2)
+def _semantic_models(agent: str = "car"):
+    """(classifier, policies, fingerprint) for `agent` ("car": the car's policies, "disk":
+    the disk robot's), loaded once per process, and which files they were."""
+    from semnav.nav.navigator import default_models
+    from semnav.policy.inference import TransitionPolicy
 
     fingerprint = shipped_models()  # read beside the loading: the files may be replaced later
-    return (*_default_models(), fingerprint)
+    classifier, policies = default_models()
+    if agent == "car":
+        policies = {lm: TransitionPolicy.load_default(lm, agent="car") for lm in policies}
+    return classifier, policies, fingerprint
 
 
 def semantic_method() -> Method:
-    """The semantic navigator on the shipped 2D-trained models (loaded once per process),
-    its braking filter sized for the car."""
+    """The semantic navigator on the car's policies (trained for the car in 2D) and the
+    car's swept-arc safety filter."""
+    return _semantic("car")
+
+
+def semantic_disk_method() -> Method:
+    """The semantic navigator on the disk robot's policies, with the car's safety filter."""
+    return _semantic("disk")
+
+
+def _semantic(agent: str) -> Method:
     from semnav.nav.navigator import NavigatorConfig, SemanticNavigator
 
-    classifier, policies, _ = _semantic_models()
+    classifier, policies, _ = _semantic_models(agent)
     return SemanticNavigator(classifier, policies, NavigatorConfig(safety=car_safety(CarConfig())))
 
 
 def car_safety(car: CarConfig) -> SafetyConfig:
-    """The navigator's LiDAR braking filter for a car: its box footprint (the LiDAR at its
-    centre), three quarters of its brakes, its control period."""
-    return SafetyConfig(box=(car.length / 2, car.width / 2), decel=0.75 * car.brake_max, dt=car.dt)
+    """The navigator's safety filter for a car: the swept-arc filter of `semnav.nav.safety`
+    for its box, steering and controller, at its control period."""
+    return SafetyConfig(car=car, dt=car.dt)
 
 
 def baseline_method() -> Method:
@@ -126,6 +159,7 @@ class TransferTrial:
     method: str
     index: int
     seed: int
+    distortion: str = SKEW30
 
 
 @lru_cache(maxsize=8)
@@ -160,10 +194,11 @@ def _simulator(condition: str, cfg: Sim3DConfig) -> Sim3D:
 
 
 def given_map_and_plan(omap: OverheadMap, mission: Mission, index: int, seed: int,
-                       cfg: DistortionConfig = DistortionConfig()) -> tuple[OverheadMap, Plan]:
-    """The skewed map and the plan redrawn on it, seeded per mission as the 2D runner does."""
+                       cfg: DistortionConfig = DistortionConfig(), distortion: str = SKEW30
+                       ) -> tuple[OverheadMap, Plan]:
+    """The distorted map and the plan redrawn on it, seeded per mission as the 2D runner does."""
     rng = np.random.default_rng([seed, index, 7])
-    dmap, _ = distort_map(omap, parse_distortions(SKEW30), mission.landmarks, rng, cfg)
+    dmap, _ = distort_map(omap, parse_distortions(distortion), mission.landmarks, rng, cfg)
     behaviours = omap.resolve_behaviours(list(mission.route))
     return dmap, Plan.from_route(dmap, list(mission.route), behaviours)
 
@@ -247,27 +282,27 @@ def run_missions_3d(sim: Sim3D, omap: OverheadMap, missions: Sequence[Mission], 
 def run_transfer_batch(batch: list, factories: Mapping[str, Callable[[], Method]] | None = None,
                        cfg: Sim3DConfig = Sim3DConfig()) -> list[dict]:
     """Run sweep trials in this process; the trials of each cell run in lockstep."""
-    cells: dict[tuple[str, str, str, int], list] = {}
+    cells: dict[tuple[str, str, str, int, str], list] = {}
     for trial in batch:
-        cells.setdefault((trial.condition, trial.plan, trial.method, trial.seed), []).append(trial)
+        cells.setdefault((trial.condition, trial.plan, trial.method, trial.seed, trial.distortion), []).append(trial)
     results: dict[int, dict] = {}
-    for (condition, plan_kind, method_name, seed), trials in cells.items():
+    for (condition, plan_kind, method_name, seed, distortion), trials in cells.items():
         _, omap, _ = condition_world(condition)
         n = max(t.index for t in trials) + 1
         missions = [condition_missions(condition, plan_kind, seed, n)[t.index] for t in trials]
         make = (factories or {}).get(method_name) or method_factory(method_name)
-        given = [given_map_and_plan(omap, m, t.index, seed) for m, t in zip(missions, trials)]
+        given = [given_map_and_plan(omap, m, t.index, seed, distortion=distortion) for m, t in zip(missions, trials)]
         rows = run_missions_3d(_simulator(condition, cfg), omap, missions, [make() for _ in trials], given,
-                               [t.index for t in trials])
-        if make is semantic_method:
+                               [t.index for t in trials], distortion)
+        if make in (semantic_method, semantic_disk_method):
             for r in rows:
-                r["models"] = _semantic_models()[2]
+                r["models"] = _semantic_models("car" if make is semantic_method else "disk")[2]
         results.update({id(t): r for t, r in zip(trials, rows)})
     return [results[id(t)] for t in batch]
 
 
 def run_transfer(methods: Sequence[str] | Mapping[str, Callable[[], Method]] = ("semantic", "baseline"),
-                 tables: Sequence[str] = ("table2", "table3"), trials: int = 10, seed: int = 0,
+                 tables: Sequence[str] = ("table1", "table2", "table3"), trials: int = 50, seed: int = 0,
                  workers: int | None = 1, out: str | Path = "results/transfer", cfg: Sim3DConfig = Sim3DConfig(),
                  progress: bool = True) -> dict[str, list[dict]]:
     """Run the transfer tables; returns {table: rows} and writes `<out>/transfer_<table>.{md,csv,json}`.
@@ -283,9 +318,9 @@ def run_transfer(methods: Sequence[str] | Mapping[str, Callable[[], Method]] = (
     if trials < 1:
         raise ConfigError(f"trials must be positive, got {trials}")
     factories = dict(methods) if isinstance(methods, Mapping) else {m: method_factory(m) for m in methods}
-    conditions = list(dict.fromkeys(c for t in tables for _, c in TABLES[t]))
-    sweep = [Trial("transfer", c, p, m, i, seed, CONDITIONS[c][0], SKEW30, CONDITIONS[c][1])
-             for c in conditions for p in PLANS for m in factories for i in range(trials)]
+    conditions = list(dict.fromkeys((c, d) for t in tables for _, c, d in TABLES[t]))
+    sweep = [Trial("transfer", cell_condition(c, d), p, m, i, seed, CONDITIONS[c][0], d, CONDITIONS[c][1])
+             for c, d in conditions for p in PLANS for m in factories for i in range(trials)]
     out = Path(out)
     runner = partial(_run_sweep_batch, factories=factories if isinstance(methods, Mapping) else None, cfg=cfg)
     results = run_sweep(sweep, runner, out / "trials", workers=workers, chunk=max(1, trials), progress=progress)
@@ -294,15 +329,16 @@ def run_transfer(methods: Sequence[str] | Mapping[str, Callable[[], Method]] = (
     distinct = [m for i, m in enumerate(used) if m not in used[:i]]
     for table in tables:
         rows = []
-        for label, cond in TABLES[table]:
+        for label, cond, distortion in TABLES[table]:
             row = {"condition": label, "cells": {}}
             for plan in PLANS:
                 for m in factories:
+                    name = cell_condition(cond, distortion)
                     recs = [results[t.key] for t in sweep
-                            if t.condition == cond and t.plan == plan and t.method == m and t.key in results]
+                            if t.condition == name and t.plan == plan and t.method == m and t.key in results]
                     cell = cell_stats(recs)
                     paper = PAPER[table].get(label)
-                    cell["paper"] = paper[PLANS.index(plan)] if paper and m == "semantic" else None
+                    cell["paper"] = paper[PLANS.index(plan)] if paper and m in SEMANTIC else None
                     sets = sorted({distinct.index(r["models"]) + 1 for r in recs if "models" in r})
                     if sets:
                         cell["model_sets"] = sets
@@ -315,7 +351,8 @@ def run_transfer(methods: Sequence[str] | Mapping[str, Callable[[], Method]] = (
 
 
 def _run_sweep_batch(batch: list, factories, cfg: Sim3DConfig) -> list[dict]:
-    converted = [TransferTrial(t.condition, t.plan, t.method, t.index, t.seed) for t in batch]
+    converted = [TransferTrial(t.condition.split("@")[0], t.plan, t.method, t.index, t.seed, t.distortion)
+                 for t in batch]
     return run_transfer_batch(converted, factories, cfg)
 
 
@@ -323,10 +360,11 @@ def write_transfer_table(table: str, rows: list[dict], out: Path, meta: dict) ->
     """`<out>/transfer_<table>.md`, `.csv` and `.json`."""
     out.mkdir(parents=True, exist_ok=True)
     keys = list(rows[0]["cells"]) if rows else []
-    title = {"table2": "Table II (generalisation to new towns)", "table3": "Table III (clutter)"}[table]
-    md = [f"# Transfer to 3D, {title}: mission success rate", "",
-          f"Car-like robot (kinematic bicycle) with a 32-channel 3D LiDAR; 2D-trained models, no retraining; "
-          f"30 deg perspective skew on the map. Success judged by place (semnav.experiments.judge). "
+    given = ("the twelve map distortions of Table I in the suburban town" if table == "table1"
+             else "30 deg perspective skew on the map")
+    md = [f"# Transfer to 3D, {TITLES[table]}: mission success rate", "",
+          f"Car-like robot (kinematic bicycle, 3.8 x 1.7 m) with a 32-channel 3D LiDAR; models trained in 2D only; "
+          f"{given}. Success judged by place (semnav.experiments.judge). "
           f"{meta['trials']} trials per cell, seed {meta['seed']}; 95% Wilson interval in brackets; the paper's CARLA number (semantic method only) in the "
           f"right-hand columns (-: not reported).", ""]
     several = len(meta.get("models", [])) > 1  # the shipped models changed between trials
