@@ -66,7 +66,7 @@ def test_carla_cloud_matches_the_simulators_scan():
     carla_points = step.cloud.points.copy()
     carla_points[:, 1] *= -1
     ours = cloud_to_scan(step.cloud, SPEC, sim.cfg.lidar)
-    theirs = carla_lidar_to_scan(_raw(carla_points), SPEC, sim.cfg.lidar.scan_conversion(SPEC))
+    theirs = carla_lidar_to_scan(_raw(carla_points), SPEC, sim.cfg.lidar)
     assert np.allclose(ours, theirs, atol=1e-4)
     assert (ours < SPEC.range_max).sum() > 5
 

@@ -168,7 +168,7 @@ class CarlaRunner:
             car = CarConfig(wheelbase=wheelbase, length=max(3.8, wheelbase), max_steer=min(cfg.max_steer, max_wheel),
                             speed_max=cfg.speed_max, dt=cfg.dt)
             controller = TrackingController(car, cfg.controller)
-            conversion = cfg.lidar.scan_conversion(cfg.spec)
+            conversion = cfg.lidar  # the 3D simulator's cloud -> scan conversion (carla_lidar_to_scan)
             world.tick()
             first = ego_state(ego, max_wheel)
             self.method.reset(overhead_map, plan, first.yaw)

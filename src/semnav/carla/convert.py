@@ -19,6 +19,7 @@ import numpy as np
 from semnav.errors import SemnavError
 from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
 from semnav.sensors.scan import ScanSpec
+from semnav.sim3d.lidar import LidarConfig, cloud_to_scan
 
 POINT_FIELDS = ("x", "y", "z", "intensity")
 
@@ -48,10 +49,16 @@ def carla_to_ros_points(points: np.ndarray) -> np.ndarray:
     return out
 
 
-def carla_lidar_to_scan(raw_data, spec: ScanSpec, cfg: PointCloudToScanConfig) -> np.ndarray:
+def carla_lidar_to_scan(raw_data, spec: ScanSpec, cfg: PointCloudToScanConfig | LidarConfig) -> np.ndarray:
     """One CARLA LiDAR measurement -> one ScanSpec scan (n_beams,) float32, through
-    pointcloud_to_laserscan semantics (`cfg`'s height band is in the sensor frame)."""
-    return pointcloud_to_scan(carla_to_ros_points(lidar_buffer_to_array(raw_data)), spec, cfg)
+    pointcloud_to_laserscan semantics (`cfg`'s height band is in the sensor frame). With a
+    `LidarConfig`, the 3D simulator's own conversion (`semnav.sim3d.lidar.cloud_to_scan`:
+    the band above the ground under each point, each beam its 2 deg window; issue 15), so
+    that CARLA's LiDAR reads as the simulator's does."""
+    points = carla_to_ros_points(lidar_buffer_to_array(raw_data))
+    if isinstance(cfg, LidarConfig):
+        return cloud_to_scan(points[:, :3], spec, cfg)
+    return pointcloud_to_scan(points, spec, cfg)
 
 
 def carla_location_to_enu(x: float, y: float, z: float) -> np.ndarray:
