@@ -75,22 +75,52 @@ class BehaviorClassifier:
         self.manifest = manifest or {}
 
     # --- prediction -----------------------------------------------------------------
-    def normalise(self, scans: np.ndarray) -> np.ndarray:
+    @property
+    def uses_mask(self) -> bool:
+        """True for a model that reads the scan's validity mask (issue 16): unseen and
+        invalid beams are marked, not read as free space."""
+        return self.config.vae.mask_channel
+
+    def normalise(self, scans: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
         """REP-117 sanitising (ScanSpec.sanitize) and r / range_max; a clear error for a
-        scan of the wrong shape."""
+        scan of the wrong shape. `valid` (same shape, bool) marks further beams as not seen:
+        a one-channel model reads them as NaN readings (`invalid_fill`) as before; for a
+        mask-channel model use `inputs`."""
+        scans = self._checked(scans)
+        if valid is not None:
+            scans = np.where(np.asarray(valid, dtype=bool), scans, np.nan)
+        return self.spec.sanitize(scans) / self.spec.range_max
+
+    def inputs(self, scans: np.ndarray, valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """What the encoder reads: (x, mask). A mask-channel model gets the scan contract's
+        ranges / range_max with invalid beams zeroed, and the contract's validity mask
+        (AND `valid`); a one-channel model gets `normalise` and no mask."""
+        if not self.uses_mask:
+            return self.normalise(scans, valid), None
+        from semnav.perception.dataset import normalise_masked
+
+        x, m = normalise_masked(self._checked(scans), self.spec, valid)
+        return x.astype(np.float64), m.astype(np.float64)
+
+    def _checked(self, scans: np.ndarray) -> np.ndarray:
         scans = np.asarray(scans)
         if scans.ndim not in (1, 2) or scans.shape[-1] != self.spec.n_beams:
             raise ScanError(f"scan has shape {scans.shape}; this model expects ({self.spec.n_beams},) or "
                             f"(N, {self.spec.n_beams}) ranges for {self.spec}")
-        return self.spec.sanitize(scans) / self.spec.range_max
+        return scans
 
-    def embed(self, scans: np.ndarray) -> np.ndarray:
-        """(N, D) float64 embeddings (the encoder mean) of raw scans."""
-        return self.encoder(np.atleast_2d(self.normalise(scans)))
+    def embed(self, scans: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+        """(N, D) float64 embeddings (the encoder mean) of raw scans; `valid` (bool, like
+        `scans`) marks the beams the sensor saw (None: as the readings say)."""
+        x, m = self.inputs(scans, valid)
+        return self.encoder(np.atleast_2d(x), None if m is None else np.atleast_2d(m))
 
-    def predict(self, scans: np.ndarray) -> Prediction:
+    def predict(self, scans: np.ndarray, valid: np.ndarray | None = None) -> Prediction:
+        """Labels of one scan (n_beams,) or a batch (N, n_beams); `valid` (bool, the same
+        shape) marks the beams the sensor covers, e.g. `ScanSpec.fov_mask` of a 270-degree
+        scanner. Unseen beams can equally come as NaN readings."""
         single = np.asarray(scans).ndim == 1
-        z = self.embed(scans)
+        z = self.embed(scans, valid)
         cluster, prob = self.clusters.approximate_predict(z)
         noise = cluster < 0
         if noise.any():

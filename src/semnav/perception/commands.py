@@ -70,6 +70,22 @@ def register(sub) -> None:
     t.add_argument("--fallback-factor", type=non_negative_float, default=c.fallback_factor,
                    help="... times this factor; inf = always fall back (default %(default)s)")
     t.add_argument("--vae-from", help="reuse the VAE of this model folder (recluster only)")
+    t.add_argument("--mask", action="store_true",
+                   help="field of view as data (issue 16): the encoder reads the validity mask as a second "
+                        "channel, and training hides random sectors and beams (see --fov-min, --full-share, "
+                        "--dropout-max)")
+    t.add_argument("--full-share", type=fraction, default=v.full_share,
+                   help="with --mask: share of training scans shown whole (default %(default)s)")
+    t.add_argument("--fov-min", type=int_in(1, 360, "fov_min"), default=int(v.fov_min),
+                   help="with --mask: narrowest field of view drawn, degrees (default %(default)s)")
+    t.add_argument("--dropout-max", type=fraction, default=v.dropout_max,
+                   help="with --mask: largest per-beam dropout probability drawn (default %(default)s)")
+    t.add_argument("--masked-share", type=fraction, default=c.masked_share,
+                   help="with --mask: share of the HDBSCAN fit points seen through a random field of view "
+                        "(default %(default)s)")
+    t.add_argument("--sensor-model", action="store_true",
+                   help="collect the training scans with the sensor model (noise, dropouts, mixed pixels, beam "
+                        "width, clutter, fence gaps, recesses, glass; semnav.sensors.sensor_model)")
     t.add_argument("--no-progress", action="store_true")
     t.set_defaults(func=_train)
 
@@ -87,6 +103,13 @@ def register(sub) -> None:
                         f"{MAX_SCANS:,} per set (default 500)")
     e.add_argument("--ceiling", action="store_true",
                    help="also score a supervised 5-NN on raw scans (an estimate of what one scan can tell)")
+    e.add_argument("--fov", type=int_in(1, 360, "fov"), nargs="+", default=[360],
+                   help="fields of view to score, degrees, a forward-facing sensor each (default 360)")
+    e.add_argument("--sensor-model", action="store_true",
+                   help="collect the held-out sets with the sensor model instead of ideal scans")
+    e.add_argument("--real", action="store_true",
+                   help="score the real 2D LiDAR set instead (SLAM-corrected CARMEN logs of four buildings, "
+                        "labelled geometrically: semnav/data/real2d/README.md); writes real.json in --out")
     e.add_argument("--no-progress", action="store_true")
     e.set_defaults(func=_eval)
 
@@ -155,12 +178,16 @@ def _train(args) -> int:
     _check_sizes(("--seeds", args.seeds), ("--towns", args.towns),
                  scans=len(args.towns) * len(args.seeds) * args.robots * args.steps)
     cfg = PerceptionConfig(
-        DataConfig(towns=tuple(args.towns), seeds=tuple(args.seeds), robots=args.robots, steps=args.steps),
-        VAEConfig(epochs=args.epochs, beta=args.beta, latent_dim=args.latent, label_weight=args.label_weight),
+        DataConfig(towns=tuple(args.towns), seeds=tuple(args.seeds), robots=args.robots, steps=args.steps,
+                   sensor_model=args.sensor_model),
+        VAEConfig(epochs=args.epochs, beta=args.beta, latent_dim=args.latent, label_weight=args.label_weight,
+                  mask_channel=args.mask, full_share=args.full_share, fov_min=float(args.fov_min),
+                  dropout_max=args.dropout_max),
         ClusterConfig(fit_points=args.fit_points, balance=not args.no_balance, min_cluster_size=args.min_cluster_size,
                       min_samples=args.min_samples, cluster_selection_method=args.selection,
                       label_prior=args.label_prior,
-                      fallback_quantile=args.fallback_quantile, fallback_factor=args.fallback_factor))
+                      fallback_quantile=args.fallback_quantile, fallback_factor=args.fallback_factor,
+                      masked_share=args.masked_share if args.mask else 0.0))
     clf = train_perception(cfg, args.out, command=_train_command(args), vae_from=args.vae_from,
                            progress=not args.no_progress)
     m = clf.manifest["metrics"]
@@ -180,6 +207,11 @@ def _train_command(args) -> str:
              f"--fallback-quantile {args.fallback_quantile}", f"--fallback-factor {args.fallback_factor}"]
     if args.no_balance:
         parts.append("--no-balance")
+    if args.mask:
+        parts.append(f"--mask --full-share {args.full_share} --fov-min {args.fov_min} --dropout-max "
+                     f"{args.dropout_max} --masked-share {args.masked_share}")
+    if args.sensor_model:
+        parts.append("--sensor-model")
     if args.vae_from:
         parts.append(f"--vae-from {args.vae_from}")
     return " ".join(parts)
@@ -189,16 +221,39 @@ def _eval(args) -> int:
     from semnav.perception.classifier import BehaviorClassifier
     from semnav.perception.evaluate import run_eval
 
+    if args.real:
+        return _eval_real(args)
+
     _check_sizes(("--suburban-seeds", args.suburban_seeds), ("--town-seeds", args.town_seeds),
                  scans=max(len(args.suburban_seeds), len(args.town_seeds)) * args.robots * args.steps)
     clf = BehaviorClassifier.load(_model_path(args))
     summary = run_eval(clf, args.out, _sets(args), args.robots, args.steps, ceiling=args.ceiling,
-                       progress=not args.no_progress)
+                       progress=not args.no_progress, fovs=tuple(float(f) for f in args.fov),
+                       sensor=args.sensor_model)
     for name, m in summary["sets"].items():
         noise = f"  noise {m['noise_share']:.4f}" if "noise_share" in m else ""  # the kNN ceiling has none
-        print(f"{name:16s} macro recall {m['macro_recall']:.3f}  non-adjacent {m['non_adjacent_share']:.4f}  "
+        print(f"{name:24s} macro recall {m['macro_recall']:.3f}  non-adjacent {m['non_adjacent_share']:.4f}  "
               f"unlabeled {m['unlabeled_share']:.4f}{noise}  ({m['scans']} scans)")
+    if len(args.fov) > 1:
+        for fov, m in summary["by_fov"].items():
+            print(f"mean over sets at {fov:>3s} deg: macro recall {m['macro_recall']:.3f}  "
+                  f"noise {m['noise_share']:.4f}")
     print(f"written to {args.out}/eval.json, eval.md, eval.csv, confusion_*.png")
+    return 0
+
+
+def _eval_real(args) -> int:
+    from semnav.artifacts import atomic_path
+    from semnav.perception.classifier import BehaviorClassifier
+    from semnav.perception.real import evaluate_real, summary_lines
+
+    clf = BehaviorClassifier.load(_model_path(args))
+    result = evaluate_real(clf)
+    Path(args.out).mkdir(parents=True, exist_ok=True)
+    with atomic_path(Path(args.out) / "real.json") as tmp:
+        Path(tmp).write_text(json.dumps(result, indent=1) + "\n")
+    print("\n".join(summary_lines(result)))
+    print(f"written to {args.out}/real.json")
     return 0
 
 

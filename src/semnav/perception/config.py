@@ -22,6 +22,10 @@ class DataConfig:
     robots: int = 48  # robots driven per seed
     steps: int = 600  # control steps (0.1 s) per robot and seed
     collect_seed: int = 0  # seed of the route follower, offset by the town seed
+    # The sensor model of semnav.sensors.sensor_model (issue 16, point 2): each robot draws
+    # range noise, dropouts, mixed pixels, beam width, clutter, fence gaps, facade recesses
+    # and glass within SensorModelConfig's ranges. False: the simulator's ideal scans.
+    sensor_model: bool = False
 
     def __post_init__(self) -> None:
         if not self.seeds:
@@ -51,8 +55,25 @@ class VAEConfig:
     lr: float = 2e-3  # Adam learning rate
     seed: int = 0  # torch seed for initialisation, batching and the reparameterisation noise
     threads: int = 1  # torch CPU threads (the machine is shared)
+    # Field of view as data (issue 16, point 1). With mask_channel the encoder reads two
+    # channels per beam: the normalised range with invalid beams zeroed, and the validity
+    # mask (1 seen, 0 not covered by the sensor or no reading); without it (the models
+    # before issue 16) one channel of ranges in which an unseen beam reads range_max.
+    mask_channel: bool = False
+    # Training masks, drawn per scan and batch (only with mask_channel): a share of the scans
+    # keeps its full circle; the others see a sector of fov_min..360 degrees around a uniform
+    # heading; every scan then loses each beam with a probability drawn in [0, dropout_max].
+    full_share: float = 0.3  # share of training scans shown with every beam
+    fov_min: float = 180.0  # degrees, narrowest field of view drawn
+    dropout_max: float = 0.1  # largest per-beam dropout probability drawn
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.full_share <= 1.0:
+            raise ConfigError(f"VAEConfig.full_share must be a share in [0, 1], got {self.full_share}")
+        if not 0.0 < self.fov_min <= 360.0:
+            raise ConfigError(f"VAEConfig.fov_min must be in (0, 360] degrees, got {self.fov_min}")
+        if not 0.0 <= self.dropout_max < 1.0:
+            raise ConfigError(f"VAEConfig.dropout_max must be in [0, 1), got {self.dropout_max}")
         if self.latent_dim <= 0 or self.hidden <= 0 or not self.channels:
             raise ConfigError("VAEConfig.latent_dim, .hidden and .channels must be positive")
         if self.kernel % 2 != 1:
@@ -87,6 +108,10 @@ class ClusterConfig:
     fallback_quantile: float = 1.0  # a noise scan joins its nearest cluster when the distance to it is
     fallback_factor: float = 2.0  # below factor x this quantile of the clustered fit points' core distances
     seed: int = 0  # seed of the subsample
+    # Share of the fit points embedded under a random training mask (VAEConfig's field of
+    # view and dropout draws; mask-channel models only), so that scans of narrower sensors
+    # find clusters of their own kind (issue 16); 0 fits full scans only.
+    masked_share: float = 0.0
 
     def __post_init__(self) -> None:
         if self.cluster_selection_method not in ("eom", "leaf"):
@@ -99,6 +124,8 @@ class ClusterConfig:
             raise ConfigError(f"ClusterConfig.label_prior must be in [0, 1], got {self.label_prior}")
         if not 0.0 <= self.fallback_quantile <= 1.0:
             raise ConfigError(f"ClusterConfig.fallback_quantile must be in [0, 1], got {self.fallback_quantile}")
+        if not 0.0 <= self.masked_share <= 1.0:
+            raise ConfigError(f"ClusterConfig.masked_share must be a share in [0, 1], got {self.masked_share}")
         if not self.fallback_factor >= 0.0:
             raise ConfigError(f"ClusterConfig.fallback_factor must be >= 0 (inf: always fall back), "
                               f"got {self.fallback_factor}")

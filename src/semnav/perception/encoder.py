@@ -24,7 +24,7 @@ def vae_shapes(n_beams: int, cfg: VAEConfig) -> dict[str, tuple[int, ...]]:
     torch: what a model folder's vae.safetensors must hold (checked at load, issue 17)."""
     lengths = conv_lengths(n_beams, len(cfg.channels))
     shapes: dict[str, tuple[int, ...]] = {}
-    c_in = 1
+    c_in = 2 if cfg.mask_channel else 1
     for i, c in enumerate(cfg.channels):
         shapes[f"enc_convs.{i}.weight"], shapes[f"enc_convs.{i}.bias"] = (c, c_in, cfg.kernel), (c,)
         c_in = c
@@ -43,10 +43,12 @@ def vae_shapes(n_beams: int, cfg: VAEConfig) -> dict[str, tuple[int, ...]]:
 
 
 class NumpyEncoder:
-    """z = mu(scan / range_max) from the VAE's safetensors weights (torch state_dict names)."""
+    """z = mu(scan / range_max) from the VAE's safetensors weights (torch state_dict names).
+    A mask-channel model (cfg.mask_channel, issue 16) reads (x * m, m) per beam."""
 
     def __init__(self, weights: dict[str, np.ndarray], n_beams: int, cfg: VAEConfig) -> None:
         self.latent_dim = cfg.latent_dim
+        self.mask_channel = cfg.mask_channel
         lengths = conv_lengths(n_beams, len(cfg.channels))
         pad = cfg.kernel // 2
         self.layers = []
@@ -69,9 +71,13 @@ class NumpyEncoder:
         self.out_w = np.ascontiguousarray(np.asarray(weights["enc_out.weight"], dtype=np.float64)[: cfg.latent_dim].T)
         self.out_b = np.asarray(weights["enc_out.bias"], dtype=np.float64)[: cfg.latent_dim]
 
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        """x: (B, L) normalised scans -> (B, D) float64 embeddings."""
+    def __call__(self, x: np.ndarray, m: np.ndarray | None = None) -> np.ndarray:
+        """x: (B, L) normalised scans -> (B, D) float64 embeddings; m: (B, L) validity
+        mask in {0, 1} for a mask-channel model (None: every beam seen), ignored otherwise."""
         x = np.asarray(x, dtype=np.float64)
+        if self.mask_channel:
+            m = np.ones_like(x) if m is None else np.asarray(m, dtype=np.float64)
+            x = np.stack([x * m, m], axis=-1)  # (B, L, 2)
         if len(x) <= CHUNK:
             return self._forward(x)
         # Large batches: cache-sized chunks on one BLAS thread. Measured on the 2-core
@@ -83,7 +89,7 @@ class NumpyEncoder:
             return np.concatenate([self._forward(x[i:i + CHUNK]) for i in range(0, len(x), CHUNK)])
 
     def _forward(self, x: np.ndarray) -> np.ndarray:
-        h = x[:, :, None]  # (B, L, C=1)
+        h = x if x.ndim == 3 else x[:, :, None]  # (B, L, C)
         n = len(h)
         for idx, w, b in self.layers:
             cols = h[:, idx, :].reshape(n * idx.shape[0], -1)  # (B*L_out, K*C_in)

@@ -94,33 +94,64 @@ class KnnCeiling:
         return self.knn.predict(normalise(scans, self.spec))
 
 
+def fov_scans(scans: np.ndarray, spec, fov_deg: float) -> np.ndarray:
+    """The scans a forward-facing sensor of `fov_deg` degrees gives: beams outside its field
+    of view are NaN (REP-117 invalid; `semnav ingest` marks them so too)."""
+    if fov_deg >= 360.0:
+        return scans
+    seen = spec.fov_mask(np.radians(fov_deg))
+    return np.where(seen, scans, np.nan).astype(scans.dtype)
+
+
+def set_name(name: str, fov_deg: float) -> str:
+    """A held-out set's row name: `name` at 360 degrees (as before issue 16), else
+    `name@<fov>deg`."""
+    return name if fov_deg >= 360.0 else f"{name}@{fov_deg:g}deg"
+
+
 def run_eval(clf: BehaviorClassifier, out: str | Path, sets: tuple[HeldOutSet, ...] = DEFAULT_SETS,
-             robots: int = 32, steps: int = 500, ceiling: bool = False, progress: bool = True) -> dict:
+             robots: int = 32, steps: int = 500, ceiling: bool = False, progress: bool = True,
+             fovs: tuple[float, ...] = (360.0,), sensor: bool = False) -> dict:
     """Collect each held-out set, classify it, and write per set `confusion_<name>.png/json`
     and a summary `eval.json`, `eval.md`, `eval.csv` in `out`. With `ceiling`, each set is
-    also scored by the supervised KnnCeiling reference (rows `<name>/knn_ceiling`)."""
+    also scored by the supervised KnnCeiling reference (rows `<name>/knn_ceiling`).
+    fovs: fields of view in degrees (issue 16): each set is also scored as a forward-facing
+    sensor of that field of view would see it (rows `<name>@<fov>deg`), and `by_fov` holds
+    the mean over sets of macro recall and noise share per field of view. sensor: collect
+    the sets with the sensor model (semnav.sensors.sensor_model) instead of ideal scans."""
     from semnav.perception.plots import confusion_figure
+    from semnav.sensors.sensor_model import SensorModelConfig
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    summary = {"model": clf.manifest.get("name", "?"), "robots": robots, "steps": steps, "sets": {}}
+    summary = {"model": clf.manifest.get("name", "?"), "robots": robots, "steps": steps, "sensor_model": sensor,
+               "fovs": list(fovs), "sets": {}}
     reference = KnnCeiling(clf, progress=progress) if ceiling else None
-    for s in sets:
-        data = collect_scans(s.town, s.seeds, robots, steps, collect_seed=7, spec=clf.spec, progress=progress)
-        counts, m = evaluate_scans(clf, data["scans"], data["behaviour"])
+    for s, fov in ((s, fov) for s in sets for fov in fovs):
+        if fov == fovs[0]:
+            data = collect_scans(s.town, s.seeds, robots, steps, collect_seed=7, spec=clf.spec, progress=progress,
+                                 sensor=SensorModelConfig() if sensor else None)
+        counts, m = evaluate_scans(clf, fov_scans(data["scans"], clf.spec, fov), data["behaviour"])
         norm = counts / np.maximum(counts.sum(axis=1, keepdims=True), 1)
-        m.update(town=s.town, seeds=list(s.seeds))
-        summary["sets"][s.name] = m
-        if reference is not None:
+        m.update(town=s.town, seeds=list(s.seeds), fov=fov)
+        name = set_name(s.name, fov)
+        summary["sets"][name] = m
+        if reference is not None and fov >= 360.0:
             km = metrics(confusion(data["behaviour"], reference.predict(data["scans"])))
             summary["sets"][f"{s.name}/knn_ceiling"] = {**km, "town": s.town, "seeds": list(s.seeds)}
-        with atomic_path(out / f"confusion_{s.name}.json") as tmp:
+        stem = name.replace("@", "_")
+        with atomic_path(out / f"confusion_{stem}.json") as tmp:
             tmp.write_text(json.dumps({"rows": list(BEHAVIOURS), "columns": COLUMNS, "counts": counts.tolist(),
                                        "normalised": np.round(norm, 5).tolist(), **m}, indent=1) + "\n")
-        with atomic_path(out / f"confusion_{s.name}.png") as tmp:
+        with atomic_path(out / f"confusion_{stem}.png") as tmp:
             confusion_figure(norm, list(BEHAVIOURS), COLUMNS, tmp,
-                             f"{s.name} ({s.town} seeds {', '.join(map(str, s.seeds))}): "
+                             f"{s.name} ({s.town} seeds {', '.join(map(str, s.seeds))}, {fov:g} deg): "
                              f"macro recall {m['macro_recall']:.3f}")
+    summary["by_fov"] = {f"{fov:g}": {"macro_recall": float(np.mean([m["macro_recall"] for m in rows])),
+                                      "noise_share": float(np.mean([m["noise_share"] for m in rows])),
+                                      "sets": len(rows)}
+                         for fov in fovs
+                         if (rows := [m for m in summary["sets"].values() if m.get("fov") == fov and "noise_share" in m])}
     with atomic_path(out / "eval.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=1) + "\n")
     header = ["set", "scans", "macro_recall", "non_adjacent_share", "unlabeled_share", "noise_share", *BEHAVIOURS]

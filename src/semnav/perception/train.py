@@ -14,7 +14,7 @@ from semnav.errors import SemnavError
 from semnav.perception.classifier import BehaviorClassifier
 from semnav.perception.clusters import ClusterModel
 from semnav.perception.config import ClusterConfig, PerceptionConfig
-from semnav.perception.dataset import fit_subsample, normalise, training_scans
+from semnav.perception.dataset import draw_masks, fit_subsample, normalise, normalise_masked, training_scans
 from semnav.perception.encoder import NumpyEncoder
 from semnav.perception.evaluate import confusion, metrics
 from semnav.perception.labelmap import LabelMap
@@ -28,35 +28,63 @@ def prior_weights(behaviour: np.ndarray, idx: np.ndarray, label_prior: float) ->
     the behaviour most of its fit points have, whatever its rarity (the best macro
     recall); at 1 the votes are re-weighted to how often each behaviour occurs in driving
     (the best accuracy: road, half of all driving, wins its boundary clusters back)."""
-    natural = np.bincount(behaviour, minlength=N_BEHAVIOURS) / max(len(behaviour), 1)
-    fitted = np.bincount(behaviour[idx], minlength=N_BEHAVIOURS) / max(len(idx), 1)
+    return label_prior_weights(behaviour, behaviour[idx], label_prior)
+
+
+def label_prior_weights(natural_labels: np.ndarray, fitted_labels: np.ndarray, label_prior: float) -> np.ndarray:
+    """`prior_weights` from the behaviours of all scans and those of the fit points."""
+    natural = np.bincount(natural_labels, minlength=N_BEHAVIOURS) / max(len(natural_labels), 1)
+    fitted = np.bincount(fitted_labels, minlength=N_BEHAVIOURS) / max(len(fitted_labels), 1)
     ratio = np.where(fitted > 0, natural / np.maximum(fitted, 1e-12), 1.0)
     return ratio ** label_prior
 
 
-def fit_clusters(z: np.ndarray, behaviour: np.ndarray, cfg: ClusterConfig) -> tuple[ClusterModel, LabelMap, dict]:
+def fit_clusters(z: np.ndarray, behaviour: np.ndarray, cfg: ClusterConfig,
+                 fit_set: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[ClusterModel, LabelMap, dict]:
     """HDBSCAN on a subsample of float32-exact embeddings (duplicates removed: repeated
     identical scans, e.g. empty open ground, would give zero core distances), and the
-    proposed label map. Returns the model, the map and fit statistics."""
-    idx = fit_subsample(behaviour, cfg.fit_points, cfg.balance, cfg.seed)
-    _, first = np.unique(z[idx], axis=0, return_index=True)
-    idx = idx[np.sort(first)]
+    proposed label map. Returns the model, the map and fit statistics. `fit_set`: the
+    fit points' own (embeddings, behaviours) when they are not rows of z (masked fit
+    points, issue 16); `behaviour` then only gives the natural frequencies of the prior."""
+    if fit_set is None:
+        idx = fit_subsample(behaviour, cfg.fit_points, cfg.balance, cfg.seed)
+        z_fit, y_fit = z[idx], behaviour[idx]
+    else:
+        z_fit, y_fit = fit_set
+    _, first = np.unique(z_fit, axis=0, return_index=True)
+    keep = np.sort(first)
+    z_fit, y_fit = z_fit[keep], y_fit[keep]
     t0 = time.perf_counter()
-    model, _ = ClusterModel.fit(z[idx], cfg)
-    label_map = LabelMap.propose(model.labels, behaviour[idx], model.n_clusters,
-                                 prior_weights(behaviour, idx, cfg.label_prior))
+    model, _ = ClusterModel.fit(z_fit, cfg)
+    weights = label_prior_weights(behaviour, y_fit, cfg.label_prior)
+    label_map = LabelMap.propose(model.labels, y_fit, model.n_clusters, weights)
     labels_used = sorted({r.label for r in label_map.rows})
-    stats = {"fit_points": int(len(idx)), "fit_seconds": round(time.perf_counter() - t0, 2),
+    stats = {"fit_points": int(len(y_fit)), "fit_seconds": round(time.perf_counter() - t0, 2),
              "n_clusters": model.n_clusters, "noise_share": float(np.mean(model.labels < 0)),
              "label_purity": round(label_map.purity(), 4), "labels_covered": len(labels_used),
              "labels_missing": [b for b in BEHAVIOURS if b not in labels_used]}
     return model, label_map, stats
 
 
-def embed_all(encoder: NumpyEncoder, x: np.ndarray, chunk: int = 65536) -> np.ndarray:
-    """Embeddings rounded to float32 (stored losslessly) and returned as float64."""
-    return np.concatenate([encoder(x[i:i + chunk]) for i in range(0, len(x), chunk)]).astype(np.float32).astype(
-        np.float64)
+def embed_all(encoder: NumpyEncoder, x: np.ndarray, chunk: int = 65536, m: np.ndarray | None = None) -> np.ndarray:
+    """Embeddings rounded to float32 (stored losslessly) and returned as float64; m: the
+    validity masks of a mask-channel model (None: every beam seen)."""
+    return np.concatenate([encoder(x[i:i + chunk], None if m is None else m[i:i + chunk])
+                           for i in range(0, len(x), chunk)]).astype(np.float32).astype(np.float64)
+
+
+def masked_fit_embeddings(encoder: NumpyEncoder, x: np.ndarray, valid: np.ndarray, behaviour: np.ndarray,
+                          cfg: PerceptionConfig) -> tuple[np.ndarray, np.ndarray]:
+    """The HDBSCAN fit set of a mask-channel model (issue 16): the behaviour-balanced
+    subsample, a `masked_share` of it seen through a random field-of-view mask (the VAE's
+    fov_min and dropout draws), the rest whole. Returns its (embeddings, behaviours)."""
+    c, v = cfg.cluster, cfg.vae
+    idx = fit_subsample(behaviour, c.fit_points, c.balance, c.seed)
+    rng = np.random.default_rng([c.seed, 16])
+    drawn = draw_masks(rng, len(idx), x.shape[1], 0.0, v.fov_min, v.dropout_max)
+    masked = rng.random(len(idx)) < c.masked_share
+    m = valid[idx] & np.where(masked[:, None], drawn, True)
+    return embed_all(encoder, x[idx], m=m.astype(np.float64)), behaviour[idx]
 
 
 def train_perception(cfg: PerceptionConfig, out: str | Path, spec: ScanSpec = ScanSpec(), command: str = "",
@@ -70,7 +98,12 @@ def train_perception(cfg: PerceptionConfig, out: str | Path, spec: ScanSpec = Sc
 
     if data is None:
         data = training_scans(cfg.data, spec, progress)
-    x = normalise(data["scans"], spec)
+    mask_channel = cfg.vae.mask_channel
+    if mask_channel:
+        x, valid = normalise_masked(data["scans"], spec)
+        valid = valid.astype(bool)
+    else:
+        x, valid = normalise(data["scans"], spec), None
     y = np.asarray(data["behaviour"], dtype=np.int64)
     history = None
     if vae_from is not None:
@@ -82,11 +115,15 @@ def train_perception(cfg: PerceptionConfig, out: str | Path, spec: ScanSpec = Sc
     else:
         from semnav.perception.vae import state_arrays, train_vae
 
-        model, history = train_vae(x, cfg.vae, progress=progress, labels=y)
+        model, history = train_vae(x, cfg.vae, progress=progress, labels=y, valid=valid)
         weights = state_arrays(model)
     encoder = NumpyEncoder(weights, spec.n_beams, cfg.vae)
-    z = embed_all(encoder, x)
-    clusters, label_map, stats = fit_clusters(z, y, cfg.cluster)
+    if mask_channel:
+        fit_set = masked_fit_embeddings(encoder, x, valid, y, cfg)
+        clusters, label_map, stats = fit_clusters(np.zeros((0, cfg.vae.latent_dim)), y, cfg.cluster, fit_set)
+    else:
+        z = embed_all(encoder, x)
+        clusters, label_map, stats = fit_clusters(z, y, cfg.cluster)
     clf = BehaviorClassifier(spec, cfg, weights, clusters, label_map)
     counts = confusion(y, clf.predict(data["scans"]).behaviour)
     train_metrics = {k: v for k, v in metrics(counts).items() if k != "support"}

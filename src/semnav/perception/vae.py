@@ -47,14 +47,18 @@ def conv_lengths(n_beams: int, layers: int) -> list[int]:
 
 
 class ConvVAE(nn.Module):
-    """Encoder f_phi: scan (B, L) in [0, 1] -> (mu, logvar) (B, D); decoder g_theta: z -> scan."""
+    """Encoder f_phi: scan (B, L) in [0, 1] -> (mu, logvar) (B, D); decoder g_theta: z -> scan.
+
+    With cfg.mask_channel the encoder also takes the validity mask m (B, L) in {0, 1} and
+    reads the two channels (x * m, m): a beam the sensor did not see is 0 with mask 0, never
+    free space (issue 16). The decoder always reconstructs the whole circle."""
 
     def __init__(self, n_beams: int, cfg: VAEConfig) -> None:
         super().__init__()
         self.cfg = cfg
         lengths = conv_lengths(n_beams, len(cfg.channels))
         pad = cfg.kernel // 2
-        convs, c_in = [], 1
+        convs, c_in = [], 2 if cfg.mask_channel else 1
         for i, c in enumerate(cfg.channels):
             convs.append(nn.Conv1d(c_in, c, cfg.kernel, stride=1 if i == 0 else 2, padding=pad,
                                    padding_mode="circular"))
@@ -80,8 +84,12 @@ class ConvVAE(nn.Module):
         with torch.no_grad():
             self.enc_out.bias[cfg.latent_dim:] = LOGVAR_INIT
 
-    def encode(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        h = x.unsqueeze(1)
+    def encode(self, x: torch.Tensor, m: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        if self.cfg.mask_channel:
+            m = torch.ones_like(x) if m is None else m
+            h = torch.stack([x * m, m], dim=1)
+        else:
+            h = x.unsqueeze(1)
         for conv in self.enc_convs:
             h = torch.relu(conv(h))
         h = torch.relu(self.enc_fc(h.flatten(1)))
@@ -98,8 +106,8 @@ class ConvVAE(nn.Module):
             h = torch.sigmoid(h) if i == len(self.dec_convs) - 1 else torch.relu(h)
         return h.squeeze(1)
 
-    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        mu, logvar = self.encode(x)
+    def forward(self, x: torch.Tensor, m: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        mu, logvar = self.encode(x, m)
         if self.cfg.beta > 0 and self.training:
             # Reparameterisation trick: z = mu + sigma * eps keeps the sample differentiable.
             z = mu + torch.exp(0.5 * logvar) * torch.randn_like(mu)
@@ -108,13 +116,19 @@ class ConvVAE(nn.Module):
         return self.decode(z), mu, logvar
 
     def loss(self, x: torch.Tensor, beta: float | None = None, labels: torch.Tensor | None = None,
-             class_weight: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+             class_weight: torch.Tensor | None = None, m: torch.Tensor | None = None,
+             target_valid: torch.Tensor | None = None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """(total, mse, kl, ce): mse averaged over beams and scans, kl summed over D and averaged
         over scans, ce the class-weighted cross-entropy of the label head (0 without labels);
-        total = mse + beta * kl + label_weight * ce (beta defaults to the configured one)."""
+        total = mse + beta * kl + label_weight * ce (beta defaults to the configured one).
+        m: the input mask (mask-channel models); target_valid: the beams the recorded scan
+        itself has (mse is averaged over those only: a dropout has nothing to reconstruct)."""
         beta = self.cfg.beta if beta is None else beta
-        recon, mu, logvar = self(x)
-        mse = torch.mean((recon - x) ** 2)
+        recon, mu, logvar = self(x, m)
+        if target_valid is None:
+            mse = torch.mean((recon - x) ** 2)
+        else:
+            mse = torch.sum(target_valid * (recon - x) ** 2) / torch.clamp(target_valid.sum(), min=1.0)
         kl = torch.mean(-0.5 * torch.sum(1 + logvar - mu ** 2 - logvar.exp(), dim=1))
         total = mse + beta * kl if self.cfg.beta > 0 else mse
         ce = torch.zeros(())
@@ -132,10 +146,18 @@ def balanced_class_weight(labels: np.ndarray) -> torch.Tensor:
 
 
 def train_vae(x: np.ndarray, cfg: VAEConfig, val_share: float = 0.05, progress: bool = True,
-              labels: np.ndarray | None = None) -> tuple[ConvVAE, dict[str, list[float]]]:
+              labels: np.ndarray | None = None,
+              valid: np.ndarray | None = None) -> tuple[ConvVAE, dict[str, list[float]]]:
     """Train on normalised scans x (N, L) in [0, 1] (and their behaviour ids when
     cfg.label_weight > 0); returns the model (eval mode) and the per-epoch history of
-    train/val total, mse, kl and ce."""
+    train/val total, mse, kl and ce.
+
+    Mask-channel models (issue 16): `valid` (N, L) bool are the beams each recorded scan
+    has (all when None); every batch draws fresh training masks (dataset.draw_masks) that
+    hide further beams from the encoder, and the loss reconstructs every valid beam, the
+    hidden ones included, so that a partial scan embeds where its whole circle does."""
+    from semnav.perception.dataset import draw_masks
+
     if cfg.label_weight > 0:
         if labels is None or len(labels) != len(x):
             raise ConfigError("VAEConfig.label_weight > 0 needs one behaviour label per training scan")
@@ -149,6 +171,17 @@ def train_vae(x: np.ndarray, cfg: VAEConfig, val_share: float = 0.05, progress: 
     val, val_y = torch.from_numpy(x[order[:n_val]]), torch.from_numpy(y[order[:n_val]])
     train, train_y = torch.from_numpy(x[order[n_val:]]), torch.from_numpy(y[order[n_val:]])
     guided = labels is not None and cfg.label_weight > 0
+    ok = np.ones(x.shape, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
+    val_ok, train_ok = torch.from_numpy(ok[order[:n_val]]), torch.from_numpy(ok[order[n_val:]])
+    mask_gen = np.random.default_rng([cfg.seed, 16])
+
+    def masks(target: torch.Tensor) -> torch.Tensor | None:
+        if not cfg.mask_channel:
+            return None
+        drawn = draw_masks(mask_gen, len(target), target.shape[1], cfg.full_share, cfg.fov_min, cfg.dropout_max)
+        return (target & torch.from_numpy(drawn)).float()
+
+    val_m = masks(val_ok)
     class_weight = balanced_class_weight(y[order[n_val:]]) if guided else None
     model = ConvVAE(x.shape[1], cfg)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr)
@@ -166,7 +199,9 @@ def train_vae(x: np.ndarray, cfg: VAEConfig, val_share: float = 0.05, progress: 
         for b in range(batches):
             idx = perm[b * cfg.batch_size:(b + 1) * cfg.batch_size]
             ramp = min(1.0, (step + 1) / warmup_steps) if warmup_steps > 0 else 1.0
-            losses = model.loss(train[idx], cfg.beta * ramp, train_y[idx] if guided else None, class_weight)
+            tv = train_ok[idx]
+            losses = model.loss(train[idx], cfg.beta * ramp, train_y[idx] if guided else None, class_weight,
+                                masks(tv), tv.float() if cfg.mask_channel else None)
             step += 1
             opt.zero_grad()
             losses[0].backward()
@@ -178,7 +213,8 @@ def train_vae(x: np.ndarray, cfg: VAEConfig, val_share: float = 0.05, progress: 
             history[f"train/{k}"].append(float(v))
         model.eval()
         with torch.inference_mode():
-            vals = (model.loss(val, None, val_y if guided else None, class_weight) if n_val
+            vals = (model.loss(val, None, val_y if guided else None, class_weight, val_m,
+                               val_ok.float() if cfg.mask_channel else None) if n_val
                     else (torch.tensor(np.nan),) * len(keys))
         for k, v in zip(keys, vals):
             history[f"val/{k}"].append(float(v))

@@ -73,6 +73,17 @@ class ScanSpec:
         out = np.where(ok, seen, np.where(ok.any(axis=1, keepdims=True), fill, 0.0))
         return out.reshape(raw.shape), valid
 
+    def fov_mask(self, fov: float, heading: float = 0.0) -> np.ndarray:
+        """(n_beams,) bool: the beams a sensor with a `fov`-radian field of view, centred
+        on `heading` (rad from the forward axis), covers (issue 16). A beam is covered when
+        its direction lies within fov / 2 of the heading (both edges included, with a
+        1e-9 rad tolerance), so a 180-degree sensor facing forward covers 19 of 36 beams
+        (0 and +-90 degrees included) and a 360-degree one covers all."""
+        if not 0.0 < fov <= 2 * np.pi + 1e-9:
+            raise ValueError(f"field of view must be in (0, 2 pi] rad, got {fov}")
+        offset = np.angle(np.exp(1j * (self.angles - heading)))  # wrapped to (-pi, pi]
+        return (np.abs(offset) <= fov / 2 + 1e-9) | (fov >= 2 * np.pi - 1e-9)
+
     def to_dict(self) -> dict:
         return asdict(self)
 

@@ -17,6 +17,7 @@ from shapely.geometry import LineString, Point
 from tqdm import tqdm
 
 from semnav.sensors.scan import ScanSpec
+from semnav.sensors.sensor_model import SensorModel, SensorModelConfig
 from semnav.sim.batch import BatchSim
 from semnav.sim.dynamics import RobotConfig
 from semnav.vocabulary import BEHAVIOURS
@@ -169,9 +170,15 @@ class RouteFollower:
 
 def collect(world: World, robots: int, steps: int, seed: int, spec: ScanSpec = ScanSpec(),
             robot: RobotConfig = RobotConfig(), cfg: FollowerConfig = FollowerConfig(),
-            progress: bool = True) -> dict[str, np.ndarray]:
-    """Drive `robots` robots for `steps` steps; returns arrays with one row per robot-step."""
+            progress: bool = True, sensor: SensorModelConfig | None = None) -> dict[str, np.ndarray]:
+    """Drive `robots` robots for `steps` steps; returns arrays with one row per robot-step.
+
+    sensor: record the scans of `semnav.sensors.sensor_model` (each robot its own drawn
+    sensor and scene; raw REP-117 values, NaN for a no-return reported invalid) instead of
+    the simulator's ideal ones; None (the default) records the simulator's scans, and the
+    drive, poses and labels are the same either way."""
     rng = np.random.default_rng(seed)
+    model = None if sensor is None else SensorModel(world, robots, spec, sensor, seed)
     net = RoadNetwork(world)
     sim = BatchSim([world], np.zeros(robots, dtype=np.int64), robot, spec)
     route_length = steps * robot.dt * cfg.speed[1] + 50.0
@@ -186,7 +193,8 @@ def collect(world: World, robots: int, steps: int, seed: int, spec: ScanSpec = S
     rows = defaultdict(list)
     for t in tqdm(range(steps), desc=f"collect {world.name}", disable=not progress, unit="step"):
         accel = np.array([f.command(p, v) for f, p, v in zip(followers, sim.pos, sim.vel)])
-        rows["scans"].append(obs.scan.astype(np.float32))
+        scan = obs.scan if model is None else model.scan(sim.pos, sim.yaw, obs.scan)
+        rows["scans"].append(scan.astype(np.float32))
         rows["behaviour"].append(obs.behaviour.astype(np.int8))
         rows["pose"].append(np.column_stack([sim.pos, sim.yaw]).astype(np.float32))
         rows["velocity"].append(sim.vel.astype(np.float32))

@@ -35,6 +35,11 @@ def register(sub) -> None:
                    help=f"steps of 0.1 s per robot, 1 to {MAX_STEPS:,}; robots x steps at most {MAX_SCANS:,} "
                         "(default 3000)")
     p.add_argument("--out", required=True, metavar="FILE.npz", help="output file")
+    p.add_argument("--sensor-model", action="store_true",
+                   help="record each robot's scans through its own drawn sensor model: range noise, no-return "
+                        "dropouts (NaN or +inf), mixed pixels, beam width, small clutter, fence gaps, facade "
+                        "recesses and glass (ranges: semnav.sensors.sensor_model.SensorModelConfig); off: the "
+                        "simulator's ideal scans")
     p.set_defaults(func=run)
 
 
@@ -50,8 +55,12 @@ def run(args) -> int:
                           f"a recording holds at most {MAX_SCANS:,} (it is kept in memory)")
     check_writable(args.out)
     world = load_world(args.world) if args.world else make_town(args.town, args.seed)
+    from semnav.sensors.sensor_model import SensorModelConfig
+
     spec, robot = ScanSpec(), RobotConfig()
-    data = collect(world, args.robots, args.steps, args.seed, spec, robot, progress=sys.stderr.isatty())
+    sensor = SensorModelConfig() if args.sensor_model else None
+    data = collect(world, args.robots, args.steps, args.seed, spec, robot, progress=sys.stderr.isatty(),
+                   sensor=sensor)
     hist = behaviour_histogram(data["behaviour"])
     manifest = {
         "format": DATA_FORMAT,
@@ -63,6 +72,7 @@ def run(args) -> int:
         "scan_spec": spec.to_dict(),
         "robot": robot.to_dict(),
         "behaviour_share": hist,
+        "sensor_model": None if sensor is None else sensor.to_dict(),
         "command": "semnav " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("semnav") else None,
     }
     with atomic_path(args.out) as tmp:
