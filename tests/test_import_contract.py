@@ -54,20 +54,6 @@ ALLOWED: dict[tuple[str, str], str] = {
     # `semnav missions` (nav/commands.py) writes a table with its run record; it moves
     # with the runner (issue 19, point 2).
     ("semnav.nav.commands", "semnav.experiments.records"): "issue 19, point 2: the missions command moves with the runner",
-    # sim3d/transfer.py is an experiment (the 2D-trained methods on the 3D simulator), not
-    # part of the simulator; it becomes a condition of the one runner (issue 19, point 2).
-    ("semnav.sim3d.transfer", "semnav.experiments.judge"): "issue 19, point 2: transfer is an experiment",
-    ("semnav.sim3d.transfer", "semnav.experiments.records"): "issue 19, point 2: transfer is an experiment",
-    ("semnav.sim3d.transfer", "semnav.experiments.reproduce"): "issue 19, point 2: transfer is an experiment",
-    ("semnav.sim3d.transfer", "semnav.experiments.sweep"): "issue 19, point 2: transfer is an experiment",
-    ("semnav.sim3d.transfer", "semnav.maps.distortions"): "issue 19, point 2: transfer is an experiment",
-    ("semnav.sim3d.transfer", "semnav.maps.missions"): "issue 19, point 2: transfer is an experiment",
-    ("semnav.sim3d.transfer", "semnav.maps.overhead"): "issue 19, point 2: transfer is an experiment",
-    ("semnav.sim3d.transfer", "semnav.maps.plan"): "issue 19, point 2: transfer is an experiment",
-    ("semnav.sim3d.transfer", "semnav.nav.baseline"): "issue 19, point 2: transfer is an experiment",
-    ("semnav.sim3d.transfer", "semnav.nav.method"): "issue 19, point 2: transfer is an experiment",
-    ("semnav.sim3d.transfer", "semnav.nav.navigator"): "issue 19, point 2: transfer is an experiment",
-    ("semnav.sim3d.transfer", "semnav.nav.safety"): "issue 19, point 2: transfer is an experiment",
     # Point cloud -> scan is the sensors' job (DESIGN.md section 2: "point cloud -> scan
     # with a ground-relative height band"), but it sits in io/pc2scan.py, which another
     # change is editing; it moves to semnav.sensors once that lands (issue 19, point 3).

@@ -3,8 +3,6 @@ car driving at a wall stops short of it, a car beside a railing is not steered i
 and where the command is safe the filter leaves it alone."""
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -13,8 +11,7 @@ from semnav.sensors.scan import ScanSpec
 from semnav.sim.batch import BatchSim
 from semnav.sim.car import CarConfig
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from worlds import building_field, straight_bridge  # noqa: E402
+from worlds import building_field, straight_bridge
 
 CAR = CarConfig()
 SAFE = SafetyConfig(car=CAR)

@@ -2,8 +2,6 @@
 and an exact shapely reference, the scan from its centre, and its motion (CarFleet)."""
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import shapely
@@ -13,8 +11,7 @@ from shapely.geometry import box
 from semnav.sim.batch import OUTLINE_SPACING, BatchSim
 from semnav.sim.car import CarConfig, CarFleet
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from worlds import building_field, straight_bridge  # noqa: E402
+from worlds import building_field, straight_bridge
 
 CAR = CarConfig()
 

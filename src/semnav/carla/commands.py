@@ -32,7 +32,7 @@ def run(args) -> int:
     from semnav.artifacts import atomic_path, check_writable
     from semnav.maps.overhead import load_map
     from semnav.maps.plan import load_plan
-    from semnav.sim3d.transfer import method_factory
+    from semnav.experiments.transfer import method_factory
 
     if args.log:
         check_writable(args.log)

@@ -81,9 +81,9 @@ TITLES = {"table1": "Table I (map distortions, suburban)", "table2": "Table II (
           "table3": "Table III (clutter)"}
 # name -> "module:function" making a fresh Method; importable by name in worker processes.
 METHODS: dict[str, str] = {
-    "semantic": "semnav.sim3d.transfer:semantic_method",
-    "semantic-disk": "semnav.sim3d.transfer:semantic_disk_method",
-    "baseline": "semnav.sim3d.transfer:baseline_method",
+    "semantic": "semnav.experiments.transfer:semantic_method",
+    "semantic-disk": "semnav.experiments.transfer:semantic_disk_method",
+    "baseline": "semnav.experiments.transfer:baseline_method",
 }
 SEMANTIC = ("semantic", "semantic-disk")
 # The paper's 3D (CARLA) numbers, semantic method only: {table: {row: (short, long)}}.

@@ -14,7 +14,7 @@ from semnav.nav.method import Status  # noqa: E402
 from semnav.sim3d.lidar import LidarConfig  # noqa: E402
 from semnav.sim3d.sim import Sim3D, Sim3DConfig  # noqa: E402
 from semnav.maps.distortions import TABLE1_CONDITIONS  # noqa: E402
-from semnav.sim3d.transfer import (CAR_START_CLEARANCE, baseline_method, condition_missions,  # noqa: E402
+from semnav.experiments.transfer import (CAR_START_CLEARANCE, baseline_method, condition_missions,  # noqa: E402
                                    condition_world, given_map_and_plan, run_mission_3d, run_missions_3d, run_transfer)
 from semnav.world.scenarios import make_scenario  # noqa: E402
 
