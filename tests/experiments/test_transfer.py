@@ -183,3 +183,13 @@ def test_each_row_draws_its_own_distortion_of_the_given_map():
     true = np.mean([s.centroid for s in omap.segments], axis=0)
     assert np.allclose(centre["none"], true)
     assert not np.allclose(centre["rotation:45"], centre["skew:30"])
+
+
+def test_kept_tracks_are_the_judged_run(bridge_case):
+    sim, omap, mission = bridge_case
+    plain = run_missions_3d(sim, omap, [mission], [_Swerve()], [(omap, mission.plan)], [0])[0]
+    kept = run_missions_3d(sim, omap, [mission], [_Swerve()], [(omap, mission.plan)], [0], keep_tracks=True)[0]
+    assert {k: v for k, v in kept.items() if k not in ("trajectory", "behaviours", "method_info")} == plain
+    steps = round(kept["duration_s"] / 0.1) + 1
+    assert kept["trajectory"].shape == (steps, 2) and kept["behaviours"].shape == (steps,)
+    assert np.hypot(*np.diff(kept["trajectory"], axis=0).T).sum() == pytest.approx(plain["path_m"], abs=0.1)

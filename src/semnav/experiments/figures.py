@@ -3,12 +3,15 @@
 - Fig. 1 style: one "cross the bridge" mission, both methods, on the aligned map and on a
   map rotated 30 degrees around the bridge;
 - Fig. 8 style: a long mission of the semantic navigator, its trajectory coloured by the
-  behaviour it recognised, with the recognised and true behaviour timelines beside it.
+  behaviour it recognised, with the recognised and true behaviour timelines beside it;
+  and the same for the car with the 3D LiDAR (Table II's suburban long mission 0, 30 deg
+  skew), when the sim3d extra is installed.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -41,7 +44,7 @@ def recognised_timeline(result, dt: float = 0.1) -> np.ndarray:
     return out
 
 
-def save_recognition_figure(world, result, path: str | Path) -> None:
+def save_recognition_figure(world, result, path: str | Path, title: str = "semantic navigator") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -60,7 +63,7 @@ def save_recognition_figure(world, result, path: str | Path) -> None:
     ax.set_xlim(xy[:, 0].min() - pad, xy[:, 0].max() + pad)
     ax.set_ylim(xy[:, 1].min() - pad, xy[:, 1].max() + pad)
     outcome = "success" if result.success else f"{result.reason}: {result.detail}"
-    ax.set_title(f"semantic navigator, {result.mission.kind} mission ({outcome})\ncoloured by recognised behaviour",
+    ax.set_title(f"{title}, {result.mission.kind} mission ({outcome})\ncoloured by recognised behaviour",
                  fontsize=10)
     tl = fig.add_axes([0.62, 0.08, 0.36, 0.85])
     t = np.arange(len(rec)) * 0.1
@@ -101,4 +104,28 @@ def make_figures(out: str | Path) -> list[Path]:
     (result,) = run_methods(world, omap, long_mission, "none", methods=("semantic",))
     save_recognition_figure(world, result, out / "fig8_recognised.png")
     paths.append(out / "fig8_recognised.png")
+    try:
+        paths.append(make_3d_figure(out / "fig8_3d_recognised.png"))
+    except ImportError:  # no sim3d extra: the 2D figures stand alone
+        pass
     return paths
+
+
+def make_3d_figure(path: str | Path, condition: str = "suburban", plan: str = "long", index: int = 0) -> Path:
+    """One 3D transfer mission of the semantic method (the car, its 3D LiDAR), drawn as
+    Fig. 8: the trajectory over the town coloured by the recognised behaviour, beside the
+    recognised and true timelines."""
+    from semnav.experiments.transfer import (SKEW30, _simulator, condition_missions, condition_world,
+                                             given_map_and_plan, run_missions_3d, semantic_method)
+    from semnav.sim3d.sim import Sim3DConfig
+
+    world, omap, _ = condition_world(condition)
+    mission = condition_missions(condition, plan, FIGURE_SEED, index + 1)[index]
+    given = given_map_and_plan(omap, mission, index, FIGURE_SEED)
+    (row,) = run_missions_3d(_simulator(condition, Sim3DConfig()), omap, [mission], [semantic_method()], [given],
+                             [index], SKEW30, keep_tracks=True)
+    result = SimpleNamespace(trajectory=row["trajectory"], method_info=row["method_info"],
+                             behaviours=row["behaviours"], success=row["success"], reason=row["reason"],
+                             detail=row["detail"], mission=mission)
+    save_recognition_figure(world, result, path, title=f"car with a 3D LiDAR (32 channels), {condition}, 30 deg skew")
+    return Path(path)

@@ -214,12 +214,13 @@ def run_mission_3d(sim: Sim3D, omap: OverheadMap, mission: Mission, method: Meth
 
 def run_missions_3d(sim: Sim3D, omap: OverheadMap, missions: Sequence[Mission], methods: Sequence[Method],
                     given: Sequence[tuple[OverheadMap, Plan]], sim_seeds: Sequence[int],
-                    distortion: str = SKEW30) -> list[dict]:
+                    distortion: str = SKEW30, keep_tracks: bool = False) -> list[dict]:
     """Drive many missions of one world in lockstep, one car each (forks of `sim`, sharing
     its scene and ray caster), so that methods with a batched `act_batch` (the semantic
     navigator) classify and act for all cars in one call per step, and the cars step
     together (`semnav.sim3d.sim.step_many`: all their rays in one Embree call). `omap`: the
-    true map of the missions' routes, for the judge."""
+    true map of the missions' routes, for the judge. `keep_tracks`: each summary also holds
+    the trajectory (T, 2), the true behaviours (T,) and the method's info (for figures)."""
     from semnav.sim3d.sim import step_many
 
     n = len(missions)
@@ -276,6 +277,9 @@ def run_missions_3d(sim: Sim3D, omap: OverheadMap, missions: Sequence[Mission], 
                     "visited": v.visited, "route_length": len(m.route), "final_segment": v.final_segment,
                     "label_success": v.label_success, "passed": v.passed, "plan_length": len(m.plan.behaviours),
                     "final_behaviour": BEHAVIOURS[behaviours[i][-1]], "path_m": round(paths[i], 1)})
+        if keep_tracks:
+            out[-1].update(trajectory=np.asarray(positions[i]), behaviours=np.asarray(behaviours[i]),
+                           method_info=dict(methods[i].info))
     return out
 
 
@@ -365,7 +369,8 @@ def write_transfer_table(table: str, rows: list[dict], out: Path, meta: dict) ->
     md = [f"# Transfer to 3D, {TITLES[table]}: mission success rate", "",
           f"Car-like robot (kinematic bicycle, 3.8 x 1.7 m) with a 32-channel 3D LiDAR; models trained in 2D only; "
           f"{given}. Success judged by place (semnav.experiments.judge). "
-          f"{meta['trials']} trials per cell, seed {meta['seed']}; 95% Wilson interval in brackets; the paper's CARLA number (semantic method only) in the "
+          f"{meta['trials']} trials per cell, seed {meta['seed']}; 95% Wilson interval in brackets; "
+          f"the paper's CARLA number (semantic method only) in the "
           f"right-hand columns (-: not reported).", ""]
     several = len(meta.get("models", [])) > 1  # the shipped models changed between trials
     for k, models in enumerate(meta.get("models", []), start=1):

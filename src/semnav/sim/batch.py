@@ -169,7 +169,8 @@ class BatchSim:
             d = disks[None, :, :2] - self.pos[idx][:, None, :]
             along, across = c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]
             car = self.fleet.car
-            out = np.hypot(np.maximum(np.abs(along) - car.length / 2, 0.0), np.maximum(np.abs(across) - car.width / 2, 0.0))
-            hit |= (out < disks[None, :, 2]).any(axis=1)
+            outside = np.hypot(np.maximum(np.abs(along) - car.length / 2, 0.0),
+                                np.maximum(np.abs(across) - car.width / 2, 0.0))  # 0 inside the box
+            hit |= (outside < disks[None, :, 2]).any(axis=1)
         wet = self.worlds[k].in_hazard(flat).reshape(edge.shape[:2]).any(axis=1)
         return hit, wet
