@@ -71,8 +71,8 @@ def register_transfer(what) -> None:
     q.add_argument("--workers", type=int_in(1, 64), default=None,
                    help=f"local worker processes, 1 to 64 (default: all cores, {os.cpu_count()})")
     q.add_argument("--methods", default="semantic,baseline",
-                   help=f"comma-separated, of {', '.join(METHODS)} (default semantic,baseline; semantic-disk is "
-                        "the navigator on the disk robot's policies)")
+                   help=f"comma-separated, of {', '.join(METHODS)} (default semantic,baseline; semantic-car is "
+                        "the navigator on the car's own policies)")
     q.add_argument("--lidar", choices=("spinning32", "mid360"), default="spinning32", help="LiDAR pattern")
     q.set_defaults(func=run_transfer_command)
 

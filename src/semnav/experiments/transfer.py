@@ -11,10 +11,11 @@ Conditions:
   Table III's "original" column and Table I's skew:30 row are Table II's suburban cell
   (the same missions).
 
-Methods (`METHODS`): `semantic`, the navigator on the car's own policies (fine-tuned for
-the car in the 2D simulator, `semnav/models/policy_car/`) with the car's swept-arc safety
-filter; `semantic-disk`, the same navigator on the disk robot's policies, to measure what
-the car's policies add; `baseline`, waypoints + pure pursuit.
+Methods (`METHODS`): `semantic`, the navigator on the disk robot's policies with the car's
+swept-arc safety filter; `semantic-car`, the same navigator on the car's own policies
+(fine-tuned for the car in the 2D simulator, `semnav/models/policy_car/`: better than the
+disk's on the car in 2D, worse in 3D, see docs/RESULTS.md); `baseline`, waypoints + pure
+pursuit on the true pose.
 
 What changes from the 2D runs is the robot and its senses, not the method: a kinematic
 bicycle (`semnav.sim.car`) driven by the tracking controller from the method's
@@ -82,10 +83,10 @@ TITLES = {"table1": "Table I (map distortions, suburban)", "table2": "Table II (
 # name -> "module:function" making a fresh Method; importable by name in worker processes.
 METHODS: dict[str, str] = {
     "semantic": "semnav.experiments.transfer:semantic_method",
-    "semantic-disk": "semnav.experiments.transfer:semantic_disk_method",
+    "semantic-car": "semnav.experiments.transfer:semantic_car_method",
     "baseline": "semnav.experiments.transfer:baseline_method",
 }
-SEMANTIC = ("semantic", "semantic-disk")
+SEMANTIC = ("semantic", "semantic-car")
 # The paper's 3D (CARLA) numbers, semantic method only: {table: {row: (short, long)}}.
 PAPER = {"table1": {d: (v[0], v[2]) for d, v in paper_tables.TABLE1.items()},
          "table2": {"suburban": (0.90, 0.70), "urban": (0.80, 0.70), "rural": (0.70, 0.60)},
@@ -113,14 +114,15 @@ def _semantic_models(agent: str = "car"):
 
 
 def semantic_method() -> Method:
-    """The semantic navigator on the car's policies (trained for the car in 2D) and the
+    """The semantic navigator on the disk robot's policies, with the car's swept-arc safety
+    filter (what wins in 3D, docs/RESULTS.md)."""
+    return _semantic("disk")
+
+
+def semantic_car_method() -> Method:
+    """The semantic navigator on the car's policies (fine-tuned for the car in 2D), with the
     car's swept-arc safety filter."""
     return _semantic("car")
-
-
-def semantic_disk_method() -> Method:
-    """The semantic navigator on the disk robot's policies, with the car's safety filter."""
-    return _semantic("disk")
 
 
 def _semantic(agent: str) -> Method:
@@ -298,9 +300,9 @@ def run_transfer_batch(batch: list, factories: Mapping[str, Callable[[], Method]
         given = [given_map_and_plan(omap, m, t.index, seed, distortion=distortion) for m, t in zip(missions, trials)]
         rows = run_missions_3d(_simulator(condition, cfg), omap, missions, [make() for _ in trials], given,
                                [t.index for t in trials], distortion)
-        if make in (semantic_method, semantic_disk_method):
+        if make in (semantic_method, semantic_car_method):
             for r in rows:
-                r["models"] = _semantic_models("car" if make is semantic_method else "disk")[2]
+                r["models"] = _semantic_models("car" if make is semantic_car_method else "disk")[2]
         results.update({id(t): r for t, r in zip(trials, rows)})
     return [results[id(t)] for t in batch]
 
