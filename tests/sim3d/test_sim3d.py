@@ -361,3 +361,18 @@ def test_step_many_needs_forks_of_one_simulator():
     b.reset(-20.0, 0.0, 0.0)
     with pytest.raises(ConfigError, match="forks"):
         step_many([a, b], np.zeros((2, 2)))
+
+
+def test_the_road_runs_level_onto_every_deck_of_a_flat_town():
+    """No ditch at a deck's end (the carved channel and the cut under the deck once dug
+    one of up to 2 m, which cars struck and their LiDAR read as a wall)."""
+    from semnav.sim3d.scene import build_scene
+    from semnav.world.towns import make_town
+
+    scene = build_scene(make_town("suburban", 0))
+    assert scene.decks
+    for deck in scene.decks:
+        for end, away in ((deck.start, -deck.axis), (deck.start + deck.axis * deck.length, deck.axis)):
+            s = np.linspace(0.0, 6.0, 25)[:, None]
+            ground = scene.surface_height(end[None] + away[None] * s)
+            assert np.abs(ground - deck.top(end[None])[0]).max() < 0.05

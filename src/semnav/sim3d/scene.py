@@ -273,13 +273,36 @@ def _carve_water(world: World, hf: Heightfield, cfg: SceneConfig) -> list[tuple[
 
 
 def _cut_under_decks(hf: Heightfield, decks: list["Deck"], cfg: SceneConfig) -> None:
-    """Lower any ground that would poke through a deck (a rural bank above the deck's line)."""
+    """Lower any ground that would poke through a deck (a rural bank above the deck's line):
+    below the slab along the span, but only to the deck's top within a cell of its ends,
+    where the road runs onto it (cutting there dug a 0.55 m ditch in front of every deck)."""
     nodes = hf.nodes()
     z = hf.z.ravel().copy()
     pts = shapely.points(nodes)
     for deck in decks:
         near = np.flatnonzero(shapely.dwithin(deck.polygon, pts, hf.spacing))
-        z[near] = np.minimum(z[near], deck.top(nodes[near]) - cfg.deck_thickness - 0.05)
+        along = (nodes[near] - deck.start) @ deck.axis
+        span = (along > hf.spacing) & (along < deck.length - hf.spacing)
+        below = np.where(span, cfg.deck_thickness + 0.05, 0.0)
+        z[near] = np.minimum(z[near], deck.top(nodes[near]) - below)
+    hf.z = z.reshape(hf.z.shape)
+
+
+def _join_deck_ends(hf: Heightfield, uncut: Heightfield, decks: list["Deck"]) -> None:
+    """Give the ground within a cell of each deck's end, across its width, back its uncut
+    height (at most the deck's top): the carved channel reaches the deck's ends, and its
+    edge cells dug a ditch of up to 2 m in front of every deck, which a car's body struck
+    and its LiDAR read as a wall. The road now runs level onto the deck."""
+    nodes = hf.nodes()
+    z, z0 = hf.z.ravel().copy(), uncut.z.ravel()
+    for deck in decks:
+        rel = nodes - deck.start
+        along = rel @ deck.axis
+        across = np.abs(rel @ np.array([-deck.axis[1], deck.axis[0]]))
+        width = deck.polygon.area / deck.length
+        at_end = (np.minimum(np.abs(along), np.abs(along - deck.length)) <= hf.spacing) & (
+            across <= width / 2 + hf.spacing)
+        z[at_end] = np.minimum(z0[at_end], deck.top(nodes[at_end]))
     hf.z = z.reshape(hf.z.shape)
 
 
@@ -324,6 +347,7 @@ def build_scene(world: World, cfg: SceneConfig = SceneConfig()) -> Scene3D:
     waters = _carve_water(world, hf, cfg)
     decks = _decks(world, hf, cfg, rng)
     _cut_under_decks(hf, decks, cfg)
+    _join_deck_ends(hf, uncut, decks)
     mb = _MeshBuilder()
 
     rows, cols = hf.z.shape
