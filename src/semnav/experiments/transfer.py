@@ -125,11 +125,18 @@ def semantic_car_method() -> Method:
     return _semantic("car")
 
 
+CAR_SETTLE_OPEN = 2.0  # s the car drives on into a final road or open space (the disk: 4 s)
+
+
 def _semantic(agent: str) -> Method:
     from semnav.nav.navigator import NavigatorConfig, SemanticNavigator
 
     classifier, policies, _ = _semantic_models(agent)
-    return SemanticNavigator(classifier, policies, NavigatorConfig(safety=car_safety(CarConfig())))
+    # The car is faster than the disk and brakes through its controller, so the disk's 4 s
+    # of settling carried it past short final roads into the next junction; chosen on the
+    # validation missions (urban, mission seed 1: 8/10 short against 5/10 at 4 s).
+    return SemanticNavigator(classifier, policies, NavigatorConfig(safety=car_safety(CarConfig()),
+                                                                   settle_time_open=CAR_SETTLE_OPEN))
 
 
 def car_safety(car: CarConfig) -> SafetyConfig:
