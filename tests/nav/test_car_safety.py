@@ -82,3 +82,7 @@ def test_a_safe_command_passes_unchanged_and_outputs_are_finite_and_bounded():
     wild = rng.choice([np.nan, np.inf, -np.inf, -1.0, 0.0, 0.5, 1e9], size=(n, SPEC.n_beams))
     out = safe_accelerations(wild, yaw, vel, accel, SPEC, SAFE)
     assert np.isfinite(out).all() and (np.abs(out) <= SAFE.accel_max).all()
+    broken = vel.copy()
+    broken[::3] = np.nan  # a broken caller's velocity still gives a finite, bounded command
+    out = safe_accelerations(wild, yaw, broken, accel, SPEC, SAFE)
+    assert np.isfinite(out).all() and (np.abs(out) <= SAFE.accel_max).all()

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from semnav.sensors.scan import ScanSpec
-from semnav.sim.car import CarConfig, ControllerConfig
+from semnav.sim.car import CarConfig, ControllerConfig, pursuit_steer
 
 
 @dataclass(frozen=True)
@@ -127,7 +127,8 @@ def car_safe_accelerations(scans: np.ndarray, yaw: np.ndarray, velocity: np.ndar
     chosen = (candidates[rows, best] - velocity) / cfg.dt
     brake = -velocity / cfg.dt  # a stop request: the controller brakes along the direction of travel
     out = np.where(ok[:, :1], accel, np.where(ok.any(axis=1)[:, None], chosen, brake))
-    return np.clip(out, -cfg.accel_max, cfg.accel_max)
+    # A non-finite velocity or command (a broken caller) asks for nothing rather than NaN.
+    return np.clip(np.nan_to_num(out, nan=0.0, posinf=0.0, neginf=0.0), -cfg.accel_max, cfg.accel_max)
 
 
 def _sweep_clear(ranges: np.ndarray, speed: np.ndarray, desired: np.ndarray, yaw: np.ndarray, spec: ScanSpec,
@@ -137,8 +138,7 @@ def _sweep_clear(ranges: np.ndarray, speed: np.ndarray, desired: np.ndarray, yaw
     lr = car.wheelbase / 2
     error = np.arctan2(desired[..., 1], desired[..., 0]) - yaw[:, None]
     error = (error + np.pi) % (2 * np.pi) - np.pi
-    lookahead = np.maximum(ctl.lookahead_min, ctl.lookahead_time * np.abs(speed))[:, None]
-    steer = np.clip(np.arctan(2 * car.wheelbase * np.sin(error) / lookahead), -car.max_steer, car.max_steer)
+    steer = pursuit_steer(error, speed[:, None], car, ctl)
     backing = np.cos(error) < ctl.reverse_below  # the controller would back up (a K-turn) ...
     steer = np.where(backing, -np.copysign(car.max_steer, error), steer)
     curvature = np.sin(np.arctan(0.5 * np.tan(steer))) / lr  # 1/m of the centre's path

@@ -224,6 +224,14 @@ def outline_points(cfg: CarConfig, spacing: float = 0.2) -> np.ndarray:
                            np.column_stack([np.full_like(ys, hl), ys]), np.column_stack([np.full_like(ys, -hl), ys])])
 
 
+def pursuit_steer(error: np.ndarray, speed: np.ndarray, car: CarConfig, ctl: ControllerConfig) -> np.ndarray:
+    """Wheel angle (rad, clipped to the lock) with which pure pursuit turns a car driving
+    forward at `speed` (m/s) toward a direction `error` rad off its nose: the vectorised
+    law of `TrackingController.track`, shared by `CarFleet` and the car's safety filter."""
+    lookahead = np.maximum(ctl.lookahead_min, ctl.lookahead_time * np.abs(speed))
+    return np.clip(np.arctan(2 * car.wheelbase * np.sin(error) / lookahead), -car.max_steer, car.max_steer)
+
+
 class CarFleet:
     """N cars, each a kinematic bicycle driven by its own tracking controller, stepped
     together: the vectorised form of `step_bicycle` and `TrackingController` (which stay
@@ -291,9 +299,7 @@ class CarFleet:
         cos_e = np.cos(error)
         switched = np.where(self.reversing, cos_e <= cfg.forward_above, cos_e < cfg.reverse_below)
         self.reversing = np.where(standing, self.reversing, switched)  # a standing car keeps its gear
-        lookahead = np.maximum(cfg.lookahead_min, cfg.lookahead_time * np.abs(self.speed))
-        steer = np.where(self.reversing, -np.copysign(car.max_steer, error),
-                         np.arctan(2 * car.wheelbase * np.sin(error) / lookahead))
+        steer = np.where(self.reversing, -np.copysign(car.max_steer, error), pursuit_steer(error, self.speed, car, cfg))
         target = np.where(self.reversing, -np.minimum(car.reverse_max, np.maximum(cfg.reverse_speed, 0.5 * speed)),
                           speed * np.maximum(cos_e, 0.25))
         steer = np.where(standing, self.steer, steer)

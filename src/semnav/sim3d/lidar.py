@@ -311,6 +311,12 @@ class Lidar3D:
         origin = np.asarray(position, np.float64)
         t, face = self.caster.cast(np.broadcast_to(origin, dirs_w.shape), dirs_w)
         kinds = np.where(face >= 0, self.scene.face_kind[np.maximum(face, 0)], -1).astype(np.int64)
+        return self._cloud(origin, dirs_s, dirs_w, t, kinds, cylinders)
+
+    def _cloud(self, origin: np.ndarray, dirs_s: np.ndarray, dirs_w: np.ndarray, t: np.ndarray, kinds: np.ndarray,
+               cylinders: np.ndarray | None) -> Cloud:
+        """The frame from the scene's hit distances: moving agents in front of them, returns
+        beyond max_range dropped, range noise added."""
         if cylinders is not None and len(cylinders):
             near = np.hypot(cylinders[:, 0] - origin[0], cylinders[:, 1] - origin[1]) < self.cfg.max_range + 2.0
             t_agent = cast_cylinders(origin, dirs_w, cylinders[near])
@@ -362,22 +368,10 @@ def capture_many(lidars: Sequence["Lidar3D"], positions: Sequence[np.ndarray], r
     origins = [np.asarray(p, np.float64) for p in positions]
     t_all, face_all = first.caster.cast(np.repeat(np.asarray(origins), counts, axis=0), np.concatenate(dirs_w))
     kinds_all = np.where(face_all >= 0, first.scene.face_kind[np.maximum(face_all, 0)], -1).astype(np.int64)
-    out = []
-    for lid, origin, d_s, d_w, cyl, t, kinds in zip(lidars, origins, dirs_s, dirs_w, cylinders,
-                                                    np.split(t_all, np.cumsum(counts)[:-1]),
-                                                    np.split(kinds_all, np.cumsum(counts)[:-1])):
-        if cyl is not None and len(cyl):
-            near = np.hypot(cyl[:, 0] - origin[0], cyl[:, 1] - origin[1]) < lid.cfg.max_range + 2.0
-            t_agent = cast_cylinders(origin, d_w, cyl[near])
-            agent = t_agent < t
-            t = np.where(agent, t_agent, t)
-            kinds = np.where(agent, AGENT_KIND, kinds)
-        keep = t <= lid.cfg.max_range
-        t, kinds, d_s = t[keep], kinds[keep], d_s[keep]
-        if lid.cfg.range_noise > 0:
-            t = t + lid.rng.normal(0.0, lid.cfg.range_noise, size=len(t))
-        out.append(Cloud(d_s * t[:, None], kinds))
-    return out
+    splits = np.cumsum(counts)[:-1]
+    return [lid._cloud(origin, d_s, d_w, t, kinds, cyl)
+            for lid, origin, d_s, d_w, cyl, t, kinds in zip(lidars, origins, dirs_s, dirs_w, cylinders,
+                                                            np.split(t_all, splits), np.split(kinds_all, splits))]
 
 
 def clouds_to_scans(clouds: Sequence[Cloud | np.ndarray], spec: ScanSpec, cfg: LidarConfig) -> np.ndarray:
