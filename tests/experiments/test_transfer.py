@@ -136,6 +136,16 @@ def test_run_transfer_writes_tables(tmp_path):
     assert len(list((tmp_path / "trials").glob("*.json"))) == 6  # resumable: one file per trial
 
 
+def _two_bridge_missions(bridge_case):
+    """(coarse 3D simulator, true map, two short missions, their given maps and plans)."""
+    _, omap, _ = bridge_case
+    world = make_scenario("bridge", 3)
+    sim = Sim3D(world, Sim3DConfig(lidar=LidarConfig(h_resolution=2.0)))
+    missions = sample_missions(world, "short", 2, seed=4, cfg=MissionConfig(start_clearance=CAR_START_CLEARANCE),
+                               omap=omap)
+    return sim, omap, missions, [(omap, m.plan) for m in missions]
+
+
 def test_batched_stepping_leaves_trial_outcomes_unchanged(bridge_case, monkeypatch):
     """Two short missions with the semantic navigator (it reads the scan): the cars stepped
     together (all rays in one Embree call) give the very trials the one-car reference
@@ -143,22 +153,39 @@ def test_batched_stepping_leaves_trial_outcomes_unchanged(bridge_case, monkeypat
     import semnav.sim3d.sim as sim3d_sim
     from semnav.nav.navigator import SemanticNavigator
 
-    _, omap, _ = bridge_case
-    world = make_scenario("bridge", 3)
-    sim = Sim3D(world, Sim3DConfig(lidar=LidarConfig(h_resolution=2.0)))
-    missions = sample_missions(world, "short", 2, seed=4, cfg=MissionConfig(start_clearance=CAR_START_CLEARANCE),
-                               omap=omap)
-    given = [(omap, m.plan) for m in missions]
+    sim, omap, missions, given = _two_bridge_missions(bridge_case)
 
     def run():
         methods = [SemanticNavigator.from_defaults() for _ in missions]
         return run_missions_3d(sim, omap, missions, methods, given, [0, 1])
 
     batched = run()
-    monkeypatch.setattr(sim3d_sim, "step_many", lambda sims, accels: [s.step(a) for s, a in zip(sims, accels)])
+    monkeypatch.setattr(sim3d_sim, "step_many", lambda sims, accels, sense=None: [s.step(a) for s, a in zip(sims, accels)])
     reference = run()
     assert batched == reference
     assert all(r["path_m"] > 5.0 for r in batched)
+
+
+def test_the_baseline_drives_the_same_without_its_lidar_simulated(bridge_case, monkeypatch):
+    """The waypoint baseline declares `uses_scan = False`, so the 3D runner does not cast
+    its rays; its trials are the very trials of a run that simulates its LiDAR."""
+    import semnav.sim3d.sim as sim3d_sim
+    from semnav.nav.baseline import WaypointBaseline
+
+    sim, omap, missions, given = _two_bridge_missions(bridge_case)
+    assert WaypointBaseline.uses_scan is False
+    unsensed = run_missions_3d(sim, omap, missions, [WaypointBaseline() for _ in missions], given, [0, 1])
+    sensed_steps = []
+
+    def sensing(sims, accels, sense=None):
+        steps = [s.step(a) for s, a in zip(sims, accels)]
+        sensed_steps.extend(steps)
+        return steps
+
+    monkeypatch.setattr(sim3d_sim, "step_many", sensing)
+    sensed = run_missions_3d(sim, omap, missions, [WaypointBaseline() for _ in missions], given, [0, 1])
+    assert sensed == unsensed and all(r["path_m"] > 5.0 for r in sensed)
+    assert all(np.isfinite(st.scan).all() for st in sensed_steps)  # the reference did cast its rays
 
 
 def test_table1_in_3d_runs_the_twelve_distortions_and_shares_the_skew30_missions(tmp_path):

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 
+from semnav.errors import ConfigError
 from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
 from semnav.sensors.cloud import height_above_ground
 from semnav.sensors.raycast import RayCaster
@@ -14,7 +15,7 @@ from semnav.sim3d.lidar import (AGENT_KIND, BruteForceCaster, LidarConfig, cast_
                                 directions)
 from semnav.sim3d.scene import FACE_KIND_ID, Heightfield, build_scene, crop_scene
 from semnav.sim.car import CarConfig, CarState, TrackingController, step_bicycle
-from semnav.sim3d.chassis import chassis_frame
+from semnav.sim3d.chassis import chassis_frame, chassis_frames
 from semnav.world.towns import make_town
 from worlds import building_field, cross_intersection, straight_bridge
 
@@ -251,6 +252,24 @@ def test_chassis_follows_a_slope():
     assert abs(rot[2, 1]) < 1e-12 and frame_o[2] == pytest.approx(1.0)
 
 
+def test_chassis_frames_lie_in_a_tilted_plane_at_any_yaw():
+    # On the plane z = a x + b y every car's up axis is the plane's normal whatever its yaw,
+    # its forward axis is its heading lifted into the plane, and its origin is on the plane.
+    car, a, b = CarConfig(), 0.08, -0.15
+    yaws = np.linspace(-np.pi, np.pi, 9)
+    states = [CarState(3.0 * k, -2.0 * k, float(yaw)) for k, yaw in enumerate(yaws)]
+    origins, rots = chassis_frames(states, car, lambda xy: a * xy[:, 0] + b * xy[:, 1])
+    normal = np.array([-a, -b, 1.0]) / math.sqrt(1 + a * a + b * b)
+    for st, o, rot in zip(states, origins, rots):
+        assert np.allclose(rot.T @ rot, np.eye(3)) and np.linalg.det(rot) == pytest.approx(1.0)
+        assert np.allclose(rot[:, 2], normal)
+        heading = np.array([math.cos(st.yaw), math.sin(st.yaw)])
+        assert np.allclose(rot[:2, 0] / np.linalg.norm(rot[:2, 0]), heading)
+        assert o[2] == pytest.approx(a * st.x + b * st.y)
+    one_o, one_rot = chassis_frame(states[3], car, lambda xy: a * xy[:, 0] + b * xy[:, 1])
+    assert np.array_equal(one_o, origins[3]) and np.array_equal(one_rot, rots[3])
+
+
 # --- collisions ------------------------------------------------------------------------------
 
 def test_box_triangle_overlap_known_cases():
@@ -324,6 +343,14 @@ def test_both_patterns_see_the_railings_on_a_deck():
 
 # --- many cars at once ---------------------------------------------------------------------
 
+def _two_fleets(base: Sim3D, starts: list) -> tuple[list, list]:
+    """Two identical sets of forks of `base`, reset at `starts`: one to step alone, one together."""
+    one, many = [base.fork(i) for i in range(len(starts))], [base.fork(i) for i in range(len(starts))]
+    for s, p in zip(one + many, starts + starts):
+        s.reset(*p)
+    return one, many
+
+
 @pytest.mark.parametrize("pattern", ["spinning32", "mid360"])
 def test_step_many_equals_stepping_one_by_one(pattern):
     """Cars stepped together (all rays in one Embree call, clouds converted in one pass)
@@ -334,10 +361,7 @@ def test_step_many_equals_stepping_one_by_one(pattern):
 
     world = cross_intersection()
     base = Sim3D(world, Sim3DConfig(lidar=LidarConfig.preset(pattern)), dynamic=make_dynamic_agents(world, 6, seed=0))
-    starts = [(-30.0, 0.5, 0.0), (-10.0, -1.0, 0.2), (0.5, -25.0, 1.5), (20.0, 1.0, math.pi)]
-    one, many = [base.fork(i) for i in range(4)], [base.fork(i) for i in range(4)]
-    for s, p in zip(one + many, starts + starts):
-        s.reset(*p)
+    one, many = _two_fleets(base, [(-30.0, 0.5, 0.0), (-10.0, -1.0, 0.2), (0.5, -25.0, 1.5), (20.0, 1.0, math.pi)])
     rng = np.random.default_rng(0)
     for _ in range(6):
         accel = rng.uniform(-2, 2, size=(4, 2))
@@ -350,6 +374,31 @@ def test_step_many_equals_stepping_one_by_one(pattern):
             assert (a.behaviour, a.collided, a.in_water, a.state, a.t) == (b.behaviour, b.collided, b.in_water,
                                                                            b.state, b.t)
     assert len({float(s.scan.sum()) for s in together}) == 4  # four different places, four different scans
+
+
+def test_step_many_skips_the_lidar_of_cars_that_do_not_sense():
+    """A car whose method never reads the scan (`sense` False) is stepped, labelled and
+    checked for collisions as before, with an all-NaN scan (REP-117: no reading); the
+    sensed cars' scans are unchanged, noise included."""
+    from semnav.sim3d.sim import step_many
+
+    world = cross_intersection()
+    base = Sim3D(world)
+    one, many = _two_fleets(base, [(-30.0, 0.5, 0.0), (-10.0, -1.0, 0.2), (0.5, -25.0, 1.5)])
+    rng = np.random.default_rng(1)
+    for _ in range(4):
+        accel = rng.uniform(-2, 2, size=(3, 2))
+        alone = [s.step(a) for s, a in zip(one, accel)]
+        together = step_many(many, accel, sense=[True, False, True])
+        for k, (a, b) in enumerate(zip(alone, together)):
+            assert (a.behaviour, a.collided, a.in_water, a.state, a.t) == (b.behaviour, b.collided, b.in_water,
+                                                                           b.state, b.t)
+            if k == 1:
+                assert np.isnan(b.scan).all() and len(b.cloud.points) == 0
+            else:
+                np.testing.assert_array_equal(a.scan, b.scan)
+    with pytest.raises(ConfigError):
+        step_many(many, np.zeros((3, 2)), sense=[True, False])
 
 
 def test_step_many_needs_forks_of_one_simulator():

@@ -129,14 +129,14 @@ CAR_SETTLE_OPEN = 2.0  # s the car drives on into a final road or open space (th
 
 
 def _semantic(agent: str) -> Method:
-    from semnav.nav.navigator import NavigatorConfig, SemanticNavigator
+    from semnav.nav.navigator import NavigatorConfig, SemanticNavigator, SettleConfig
 
     classifier, policies, _ = _semantic_models(agent)
     # The car is faster than the disk and brakes through its controller, so the disk's 4 s
     # of settling carried it past short final roads into the next junction; chosen on the
     # validation missions (urban, mission seed 1: 8/10 short against 5/10 at 4 s).
     return SemanticNavigator(classifier, policies, NavigatorConfig(safety=car_safety(CarConfig()),
-                                                                   settle_time_open=CAR_SETTLE_OPEN))
+                                                                   settle=SettleConfig(duration_open=CAR_SETTLE_OPEN)))
 
 
 def car_safety(car: CarConfig) -> SafetyConfig:
@@ -270,8 +270,10 @@ def run_missions_3d(sim: Sim3D, omap: OverheadMap, missions: Sequence[Mission], 
         active = [i for i in going if methods[i].status is Status.RUNNING]
         a_run = np.array([a for i, a in zip(going, accel) if methods[i].status is Status.RUNNING]).reshape(-1, 2)
         before = [steps[i].state for i in active]
-        # Every running car's rays in one Embree call (issue 15, point 5); identical to sims[i].step(a).
-        for i, b, st in zip(active, before, step_many([sims[i] for i in active], a_run)):
+        # Every running car's rays in one Embree call (issue 15, point 5); identical to sims[i].step(a),
+        # except that the LiDAR of a method that never reads the scan is not simulated.
+        sense = [getattr(methods[i], "uses_scan", True) for i in active]
+        for i, b, st in zip(active, before, step_many([sims[i] for i in active], a_run, sense)):
             steps[i] = st
             paths[i] += float(np.hypot(st.state.x - b.x, st.state.y - b.y))
             behaviours[i].append(st.behaviour)

@@ -71,6 +71,7 @@ class WaypointBaseline:
 
     name = "baseline"
     uses_true_pose = True
+    uses_scan = False  # it follows the map's waypoints on the true pose; it has no obstacle avoidance
 
     def __init__(self, cfg: PurePursuitConfig = PurePursuitConfig(), costmap: CostmapConfig = CostmapConfig()) -> None:
         self.cfg, self.costmap = cfg, costmap

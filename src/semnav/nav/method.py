@@ -16,7 +16,10 @@ ground truth, never by the method's claim.
 | pose              | (3,)   | m,rad | only methods with `uses_true_pose = True` (baseline) |
 
 The runner fills `pose` only for a method that declares `uses_true_pose`, so the semantic
-method cannot read its metric position by accident.
+method cannot read its metric position by accident. A method may declare `uses_scan =
+False` (the baseline does: it drives the true pose to the map's waypoints); a runner may
+then skip simulating its LiDAR and hand it an all-NaN scan (the 3D runner does, because
+ray casting is most of a 3D step). Without the attribute a method is taken to read it.
 """
 
 from __future__ import annotations

@@ -68,16 +68,19 @@ class CollisionChecker:
         self.tree = shapely.STRtree(shapely.box(lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]))
         self.kinds = scene.face_kind[ids]
 
-    def body_box(self, state: CarState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(centre, axes, half extents) of the car body resting on its wheels."""
-        origin, rot = chassis_frame(state, self.car, self.scene.surface_height)
+    def body_box(self, state: CarState, frame: tuple[np.ndarray, np.ndarray] | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(centre, axes, half extents) of the car body resting on its wheels; `frame`: the
+        chassis frame of `state` if already known (`semnav.sim3d.chassis.chassis_frames`)."""
+        origin, rot = frame if frame is not None else chassis_frame(state, self.car, self.scene.surface_height)
         zc = (self.car.ground_clearance + self.car.height) / 2
         half = np.array([self.car.length / 2, self.car.width / 2, (self.car.height - self.car.ground_clearance) / 2])
         return origin + rot[:, 2] * zc, rot, half
 
-    def obstacle_hits(self, state: CarState) -> np.ndarray:
-        """Indices (into the scene's obstacle faces) of the triangles the body overlaps."""
-        center, axes, half = self.body_box(state)
+    def obstacle_hits(self, state: CarState, frame: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """Indices (into the scene's obstacle faces) of the triangles the body overlaps
+        (`frame`: as in `body_box`)."""
+        center, axes, half = self.body_box(state, frame)
         corners = footprint(state, self.car)
         cand = self.tree.query(shapely.Polygon(corners))
         if len(cand) == 0:

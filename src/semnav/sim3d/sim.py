@@ -35,7 +35,7 @@ from semnav.sim.labeller import GroundTruthLabeller
 from semnav.sim3d.collision import CollisionChecker
 from semnav.sim3d.lidar import Cloud, Lidar3D, LidarConfig, capture_many, cloud_to_scan, clouds_to_scans
 from semnav.sim3d.scene import Scene3D, SceneConfig, build_scene
-from semnav.sim3d.chassis import chassis_frame
+from semnav.sim3d.chassis import chassis_frame, chassis_frames
 from semnav.world.clutter import DynamicAgents
 from semnav.world.model import World
 
@@ -146,36 +146,52 @@ class Sim3D:
         return self.observe()
 
 
-def observe_many(sims: Sequence[Sim3D]) -> list[Step3D]:
-    """`sim.observe()` for each of many forks of one Sim3D, their LiDARs cast together
-    (`capture_many`), their clouds converted and their labels drawn in one pass each.
-    Step i equals `sims[i].observe()`."""
+def observe_many(sims: Sequence[Sim3D], sense: Sequence[bool] | None = None) -> list[Step3D]:
+    """`sim.observe()` for each of many forks of one Sim3D, their chassis placed in one
+    pass (`chassis_frames`), their LiDARs cast together (`capture_many`), their clouds
+    converted and their labels drawn in one pass each. Step i equals `sims[i].observe()`.
+
+    `sense[i]` False: car i's LiDAR is not simulated (for a method that never reads the
+    scan, such as the waypoint baseline): its scan is all NaN (REP-117: no reading), its
+    cloud empty, and its LiDAR's frame counter and noise generator are left as they were."""
     if not sims:
         return []
     cfg = sims[0].cfg
-    if any(s.cfg != cfg or s.scene is not sims[0].scene for s in sims):
+    scene = sims[0].scene
+    if any(s.cfg != cfg or s.scene is not scene for s in sims):
         raise ConfigError("observe_many needs forks of one Sim3D (one scene, one config); step them one by one otherwise")
+    sense = [True] * len(sims) if sense is None else [bool(v) for v in sense]
+    if len(sense) != len(sims):
+        raise ConfigError(f"observe_many got {len(sense)} sense flags for {len(sims)} cars")
     disks_at: dict[tuple[int, float], np.ndarray] = {}  # the agents at one time, drawn once
     disks = [disks_at.setdefault((id(s.dynamic), s.t), s.disks()) for s in sims]
-    poses = [s.sensor_pose() for s in sims]
-    clouds = capture_many([s.lidar for s in sims], [p for p, _ in poses], [r for _, r in poses],
-                          [agent_cylinders(d, s.scene) for d, s in zip(disks, sims)])
-    scans = clouds_to_scans(clouds, cfg.spec, cfg.lidar)
     states = [s.state for s in sims]
+    origins, rotations = chassis_frames(states, cfg.car, scene.surface_height)
+    sensors = origins + rotations[:, :, 2] * cfg.lidar.mount_height
+    sensed = [i for i, v in enumerate(sense) if v]
+    clouds = [Cloud(np.zeros((0, 3)), np.zeros(0, np.int64))] * len(sims)
+    scans = np.full((len(sims), cfg.spec.n_beams), np.nan, np.float32)
+    if sensed:
+        captured = capture_many([sims[i].lidar for i in sensed], sensors[sensed], rotations[sensed],
+                                [agent_cylinders(disks[i], scene) for i in sensed])
+        scans[sensed] = clouds_to_scans(captured, cfg.spec, cfg.lidar)
+        for i, cloud in zip(sensed, captured):
+            clouds[i] = cloud
     behaviours = sims[0].labeller(np.array([[st.x, st.y] for st in states]), np.array([st.yaw for st in states]))
     out = []
-    for s, st, d, scan, cloud, b in zip(sims, states, disks, scans, clouds, behaviours):
-        collided = s.collision.obstacle_hits(st).size > 0 or s.collision.hits_agents(st, d)
+    for k, (s, st, d, scan, cloud, b) in enumerate(zip(sims, states, disks, scans, clouds, behaviours)):
+        frame = (origins[k], rotations[k])
+        collided = s.collision.obstacle_hits(st, frame).size > 0 or s.collision.hits_agents(st, d)
         out.append(Step3D(scan, cloud, int(b), bool(collided), s.collision.in_water(st), st, st.velocity(cfg.car), s.t))
     return out
 
 
-def step_many(sims: Sequence[Sim3D], accels: np.ndarray) -> list[Step3D]:
+def step_many(sims: Sequence[Sim3D], accels: np.ndarray, sense: Sequence[bool] | None = None) -> list[Step3D]:
     """`sims[i].step(accels[i])` for each of many forks of one Sim3D, observed together
-    (`observe_many`): every car's rays in one Embree call."""
+    (`observe_many`, with its `sense`): every sensed car's rays in one Embree call."""
     accels = np.asarray(accels, np.float64).reshape(len(sims), 2)
     for s, a in zip(sims, accels):
         steer, a_long = s.controller.command(a, s.state)
         s.state = step_bicycle(s.state, steer, a_long, s.cfg.car)
         s.t += s.cfg.car.dt
-    return observe_many(sims)
+    return observe_many(sims, sense)
