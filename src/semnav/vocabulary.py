@@ -18,6 +18,8 @@ BEHAVIOURS: tuple[str, ...] = (
     "open_space",
     "road",
 )
+(APPROACH_BRIDGE, ON_BRIDGE, EXIT_BRIDGE, ALONG_BUILDING, AROUND_BUILDING, PAST_BUILDING, ENTER_INTERSECTION,
+ IN_INTERSECTION, EXIT_INTERSECTION, OPEN_SPACE, ROAD) = BEHAVIOURS  # the names, for code that means one of them
 N_BEHAVIOURS = len(BEHAVIOURS)
 BEHAVIOUR_ID: dict[str, int] = {name: i for i, name in enumerate(BEHAVIOURS)}
 

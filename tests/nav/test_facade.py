@@ -11,10 +11,15 @@ from shapely.geometry import box
 from semnav.maps.overhead import OverheadMap, Segment
 from semnav.maps.plan import Plan
 from semnav.nav.method import Status
-from semnav.nav.navigator import NavigatorConfig, SemanticNavigator, nearest_wall, rounding_senses
+from semnav.nav.cursor import CursorConfig, Phase, rounding_senses
+from semnav.nav.geometry import nearest_wall
+from semnav.nav.navigator import NavigatorConfig, SemanticNavigator
+from semnav.nav.smoothing import SmoothingConfig
+from semnav.nav.steering import FacadeConfig
 from semnav.sensors.scan import ScanSpec
 
 SPEC = ScanSpec()
+CURSOR = CursorConfig(min_dwell=0.0, confirm_steps=1)  # the first reading confirms
 
 
 def _building_map() -> OverheadMap:
@@ -71,10 +76,10 @@ class _Reads:
         return P()
 
 
-def _navigator(route, label, policy_accel=(1.0, 0.0), **cfg):
+def _navigator(route, label, policy_accel=(1.0, 0.0), cursor=CursorConfig(), facade=FacadeConfig()):
     omap = _building_map()
     policy = _Policy(policy_accel)
-    config = NavigatorConfig(smoothing_window=1, safety=None, **cfg)
+    config = NavigatorConfig(smoothing=SmoothingConfig(window=1), cursor=cursor, facade=facade, safety=None)
     nav = SemanticNavigator(_Reads(label), {"building": policy, "bridge": policy, "intersection": policy}, config)
     nav.reset(omap, Plan.from_route(omap, route), 0.0)
     return nav, policy
@@ -91,26 +96,26 @@ def test_the_policy_is_handed_the_way_along_the_wall_in_the_plan_sense(route, wa
     """Wall on the right at the standoff: clockwise (building on the right) is straight
     ahead, anticlockwise straight back."""
     nav, policy = _navigator(route, "along_building")
-    nav._subgoal = 3  # along -> around
-    nav.step(_wall_on_the_right(nav.config.facade_standoff), 0.0, np.array([1.0, 0.0]))
+    nav.cursor.position = 3  # along -> around
+    nav.step(_wall_on_the_right(nav.config.facade.standoff), 0.0, np.array([1.0, 0.0]))
     assert abs(np.angle(np.exp(1j * (policy.bearings[-1] - way)))) < 1e-6
     # farther than the standoff: turned toward the wall (to the right when going ahead)
-    nav.step(_wall_on_the_right(nav.config.facade_standoff + 1.0), 0.0, np.array([1.0, 0.0]))
+    nav.step(_wall_on_the_right(nav.config.facade.standoff + 1.0), 0.0, np.array([1.0, 0.0]))
     turn = np.angle(np.exp(1j * (policy.bearings[-1] - way)))
-    assert turn == pytest.approx(-nav.config.facade_gain if way == 0.0 else nav.config.facade_gain)
+    assert turn == pytest.approx(-nav.config.facade.gain if way == 0.0 else nav.config.facade.gain)
 
 
 def test_a_robot_going_against_the_sense_is_turned_round():
     nav, _ = _navigator(ANTICLOCKWISE, "along_building", policy_accel=(1.0, 0.0))
-    nav._subgoal = 3
+    nav.cursor.position = 3
     accel, state = nav.step(_wall_on_the_right(2.0), 0.0, np.array([1.0, 0.0]))  # going clockwise
-    np.testing.assert_allclose(accel, [-nav.config.turn_accel, 0.0], atol=1e-9)
+    np.testing.assert_allclose(accel, [-nav.config.facade.turn_accel, 0.0], atol=1e-9)
     assert state.status is Status.RUNNING
     nav, _ = _navigator(CLOCKWISE, "along_building", policy_accel=(1.0, 0.0))
-    nav._subgoal = 3
+    nav.cursor.position = 3
     np.testing.assert_allclose(nav.step(_wall_on_the_right(2.0), 0.0, np.array([1.0, 0.0]))[0], [1.0, 0.0])
-    nav, _ = _navigator(ANTICLOCKWISE, "along_building", facade_guard=False)
-    nav._subgoal = 3
+    nav, _ = _navigator(ANTICLOCKWISE, "along_building", facade=FacadeConfig(guard=False))
+    nav.cursor.position = 3
     np.testing.assert_allclose(nav.step(_wall_on_the_right(2.0), 0.0, np.array([1.0, 0.0]))[0], [1.0, 0.0])
 
 
@@ -124,30 +129,30 @@ def test_the_facade_beyond_the_corner_is_recognised(yaw, ahead):
     first goes back to the south facade (the cursor waits, the sense is reversed), and
     with backtracking off it goes on from the east facade."""
     scan = _wall_on_the_right(2.0)
-    nav, _ = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1, backtrack_time=None)
-    nav._subgoal = 2  # past -> along
+    nav, _ = _navigator(ANTICLOCKWISE, "along_building", cursor=CURSOR, facade=FacadeConfig(backtrack_time=None))
+    nav.cursor.position = 2  # past -> along
     nav.step(scan, yaw + np.pi, np.array([0.0, 0.0]))
-    assert nav._subgoal == 3 + ahead
-    nav, policy = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1)
-    nav._subgoal = 2
+    assert nav.cursor.position == 3 + ahead
+    nav, policy = _navigator(ANTICLOCKWISE, "along_building", cursor=CURSOR)
+    nav.cursor.position = 2
     nav.step(scan, yaw + np.pi, np.array([0.0, 0.0]))
-    assert nav._subgoal == (2 if ahead else 3) and (nav._c.back_since is not None) == bool(ahead)
-    nav, _ = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1, facade_identify=False)
-    nav._subgoal = 2
+    assert nav.cursor.position == (2 if ahead else 3) and (nav.cursor.back_since is not None) == bool(ahead)
+    nav, _ = _navigator(ANTICLOCKWISE, "along_building", cursor=CURSOR, facade=FacadeConfig(identify=False))
+    nav.cursor.position = 2
     nav.step(scan, yaw + np.pi, np.array([0.0, 0.0]))
-    assert nav._subgoal == 3
+    assert nav.cursor.position == 3
 
 
 def test_the_first_facade_is_remembered_in_the_plan_sense():
     """Anticlockwise, wall on the right: the way along it is straight back (yaw + pi)."""
-    nav, _ = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1)
-    nav._subgoal = 2
+    nav, _ = _navigator(ANTICLOCKWISE, "along_building", cursor=CURSOR)
+    nav.cursor.position = 2
     nav.step(_wall_on_the_right(2.0), np.pi, np.array([0.0, 0.0]))  # facing west: the way is east
-    assert nav._subgoal == 3 and np.cos(nav._c.facade_ref) == pytest.approx(1.0)
-    nav, _ = _navigator(ANTICLOCKWISE, "along_building", min_dwell=0.0, confirm_steps=1, backtrack_time=None)
-    nav._subgoal = 2
+    assert nav.cursor.position == 3 and np.cos(nav.cursor.facade_ref) == pytest.approx(1.0)
+    nav, _ = _navigator(ANTICLOCKWISE, "along_building", cursor=CURSOR, facade=FacadeConfig(backtrack_time=None))
+    nav.cursor.position = 2
     nav.step(_wall_on_the_right(2.0), -np.pi / 2, np.array([0.0, 0.0]))  # already on the east facade
-    assert nav._subgoal == 5 and np.cos(nav._c.facade_ref) == pytest.approx(1.0)
+    assert nav.cursor.position == 5 and np.cos(nav.cursor.facade_ref) == pytest.approx(1.0)
 
 
 @pytest.mark.parametrize("label, subgoal", [("around_building", 4), ("along_building", 5)])
@@ -155,20 +160,20 @@ def test_a_quarter_turn_round_puts_the_corner_behind(label, subgoal):
     """The first facade ran east; the wall beside the robot now runs north (a quarter turn
     anticlockwise): the plan's corner is behind whatever the label says, and once the
     classifier reads along_building the final facade is reached."""
-    nav, _ = _navigator(ANTICLOCKWISE, label, min_dwell=10.0)
-    nav._subgoal, nav._c.facade_ref = 3, 0.0
+    nav, _ = _navigator(ANTICLOCKWISE, label, cursor=CursorConfig(min_dwell=10.0))
+    nav.cursor.position, nav.cursor.facade_ref = 3, 0.0
     nav.step(_wall_on_the_right(2.0), -np.pi / 2, np.array([0.0, -1.0]))
     nav.step(_wall_on_the_right(2.0), -np.pi / 2, np.array([0.0, -1.0]))
-    assert nav._subgoal == subgoal
+    assert nav.cursor.position == subgoal
 
 
 def test_rounding_another_corner_stops_the_robot():
     nav, _ = _navigator(ANTICLOCKWISE, "around_building", policy_accel=(2.0, 0.0))
-    nav._subgoal, nav._c.facade_ref = 4, 0.0
+    nav.cursor.position, nav.cursor.facade_ref = 4, 0.0
     accel, _ = nav.step(_wall_on_the_right(2.0), 0.0, np.array([1.0, 0.0]))  # the wall runs west: half a turn
-    assert nav._c.settled and nav._subgoal == 5
+    assert nav.cursor.phase is Phase.BRAKE and nav.cursor.position == 5
     np.testing.assert_allclose(accel, [-nav.config.stop_gain, 0.0])
-    nav, _ = _navigator(ANTICLOCKWISE, "around_building", policy_accel=(2.0, 0.0), max_rounding=None)
-    nav._subgoal, nav._c.facade_ref = 4, 0.0
+    nav, _ = _navigator(ANTICLOCKWISE, "around_building", policy_accel=(2.0, 0.0), facade=FacadeConfig(max_rounding=None))
+    nav.cursor.position, nav.cursor.facade_ref = 4, 0.0
     nav.step(_wall_on_the_right(2.0), 0.0, np.array([1.0, 0.0]))
-    assert not nav._c.settled and nav._subgoal == 4
+    assert nav.cursor.phase is Phase.FOLLOW and nav.cursor.position == 4

@@ -5,8 +5,20 @@ import pytest
 
 from semnav.maps.plan import Plan, PlanStep
 from semnav.nav.method import Observation, Status
+from semnav.nav.cursor import CursorConfig, SettleConfig
 from semnav.nav.navigator import NavigatorConfig, SemanticNavigator
+from semnav.nav.smoothing import SmoothingConfig
+from semnav.nav.steering import FacadeConfig, SteeringConfig
+from semnav.nav.watchdogs import WatchdogConfig
 from semnav.vocabulary import BEHAVIOUR_ID
+
+RAW = SmoothingConfig(window=1)  # every label acted on as read
+NO_SETTLE = SettleConfig(duration=0.0, duration_open=0.0)  # brake as soon as the final behaviour is confirmed
+
+
+def undwelt(**fields) -> CursorConfig:
+    """A cursor that confirms a step however soon after the last (min_dwell 0 s)."""
+    return CursorConfig(min_dwell=0.0, **fields)
 
 
 @dataclass
@@ -42,8 +54,7 @@ CROSS = Plan([PlanStep("approach_bridge", "on_bridge", 0.1), PlanStep("on_bridge
               PlanStep("exit_bridge", "road", 0.3)])
 
 
-def navigator(labels, cfg=NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, settle_time=0.0,
-                                          settle_time_open=0.0)):
+def navigator(labels, cfg=NavigatorConfig(cursor=undwelt(confirm_steps=2), smoothing=RAW, settle=NO_SETTLE)):
     policies = {"bridge": RecordingPolicy(), "building": RecordingPolicy(), "intersection": RecordingPolicy()}
     nav = SemanticNavigator(ScriptedClassifier(labels), policies, cfg)
     nav.reset(None, CROSS, 0.0)
@@ -73,7 +84,7 @@ def test_cursor_advances_after_confirmation_and_uses_the_pair():
 def test_no_advance_sooner_than_min_dwell_after_the_last():
     """on_bridge is confirmed at step 3 (t = 0.2 s); exit_bridge, read from step 4, may be
     confirmed only once 1 s has passed since then (t >= 1.2 s, step 13), however long it held."""
-    cfg = NavigatorConfig(min_dwell=1.0, smoothing_window=1, confirm_steps=2, settle_time=0.0, settle_time_open=0.0)
+    cfg = NavigatorConfig(cursor=CursorConfig(min_dwell=1.0, confirm_steps=2), smoothing=RAW, settle=NO_SETTLE)
     nav, _ = navigator(["approach_bridge", "on_bridge", "on_bridge"] + ["exit_bridge"] * 20, cfg)
     subgoals = [s.subgoal for s in run(nav, 20)]
     assert subgoals[:3] == [0, 0, 1]
@@ -98,11 +109,11 @@ def test_unknown_labels_keep_the_last_known_behaviour():
 
 
 def test_lost_and_stuck_are_failures():
-    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, lost_time=1.0, settle_time=0.0, settle_time_open=0.0)
+    cfg = NavigatorConfig(cursor=undwelt(), smoothing=RAW, watchdog=WatchdogConfig(lost_time=1.0), settle=NO_SETTLE)
     nav, _ = navigator(["along_building"] * 30, cfg)
     states = run(nav, 15)
     assert states[-1].status is Status.FAILED and "lost" in states[-1].reason
-    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, stuck_time=1.0, settle_time=0.0, settle_time_open=0.0)
+    cfg = NavigatorConfig(cursor=undwelt(), smoothing=RAW, watchdog=WatchdogConfig(stuck_time=1.0), settle=NO_SETTLE)
     nav, _ = navigator(["approach_bridge"] * 30, cfg)
     states = run(nav, 15, velocity=(0.0, 0.0))
     assert states[-1].status is Status.FAILED and "stuck" in states[-1].reason
@@ -141,7 +152,8 @@ class LinearPolicy:
 def test_act_batch_equals_act_one_by_one():
     rng = np.random.default_rng(0)
     policies = {"bridge": LinearPolicy(), "building": LinearPolicy(), "intersection": LinearPolicy()}
-    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=2, confirm_steps=1, settle_time=0.5)
+    cfg = NavigatorConfig(cursor=undwelt(confirm_steps=1), smoothing=SmoothingConfig(window=2),
+                          settle=SettleConfig(duration=0.5))
     batch = [SemanticNavigator(BatchClassifier(), policies, cfg) for _ in range(5)]
     single = [SemanticNavigator(BatchClassifier(), policies, cfg) for _ in range(5)]
     for nav in batch + single:
@@ -156,7 +168,8 @@ def test_act_batch_equals_act_one_by_one():
 
 
 def test_final_behaviour_settles_before_braking():
-    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time=9.0, settle_time_open=0.5)
+    cfg = NavigatorConfig(cursor=undwelt(confirm_steps=1), smoothing=RAW,
+                          settle=SettleConfig(duration=9.0, duration_open=0.5))
     nav, policies = navigator(["approach_bridge", "on_bridge", "exit_bridge"] + ["road"] * 20, cfg)
     run(nav, 4)  # the fourth step confirms road
     before = len(policies["bridge"].calls)
@@ -169,21 +182,23 @@ def test_final_behaviour_settles_before_braking():
 def test_a_missed_short_region_is_skipped_but_not_a_repeated_start():
     nav, _ = navigator(["approach_bridge"] * 2 + ["exit_bridge"] * 3)  # on_bridge is not skippable
     assert [st.subgoal for st in run(nav, 5)][-1] == 0
-    skip = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, settle_time=0.0, settle_time_open=0.0,
-                           skippable=("on_bridge",))
+    skip = NavigatorConfig(cursor=undwelt(confirm_steps=2, skippable=("on_bridge",)), smoothing=RAW, settle=NO_SETTLE)
     nav, _ = navigator(["approach_bridge"] * 2 + ["exit_bridge"] * 3, skip)
     assert [st.subgoal for st in run(nav, 5)][-1] == 2
     plan = Plan([PlanStep("past_building", "along_building", 0.0), PlanStep("along_building", "around_building", 0.0),
                  PlanStep("around_building", "along_building", 0.0)])
-    nav = SemanticNavigator(ScriptedClassifier(["past_building"] + ["along_building"] * 8), {"building": RecordingPolicy()},
-                            NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, settle_time=0.0))
+    nav = SemanticNavigator(ScriptedClassifier(["past_building"] + ["along_building"] * 8),
+                            {"building": RecordingPolicy()},
+                            NavigatorConfig(cursor=undwelt(confirm_steps=2), smoothing=RAW,
+                                            settle=SettleConfig(duration=0.0)))
     nav.reset(None, plan, 0.0)
     assert [st.subgoal for st in run(nav, 9)][-1] == 1  # along is step 1's start: no jump to step 3
 
 
 def test_settling_stops_when_the_next_landmark_is_seen():
-    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time_open=5.0,
-                          settle_exit_steps=1)  # one step confirms, one step beyond ends settling
+    # one step confirms, one step beyond ends settling
+    cfg = NavigatorConfig(cursor=undwelt(confirm_steps=1), smoothing=RAW,
+                          settle=SettleConfig(duration_open=5.0, beyond_steps=1))
     nav, policies = navigator(["approach_bridge", "on_bridge", "exit_bridge", "road", "exit_bridge", "road",
                                "approach_bridge", "exit_intersection", "road", "enter_intersection", "road",
                                "road"], cfg)
@@ -202,7 +217,7 @@ def test_an_entry_read_while_travelling_away_from_its_bearing_does_not_count():
     same reading once the robot travels south is."""
     plan = Plan([PlanStep("road", "enter_intersection", -np.pi / 2),
                  PlanStep("enter_intersection", "in_intersection", -np.pi / 2)])
-    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, heading_time=0.1)
+    cfg = NavigatorConfig(cursor=undwelt(confirm_steps=2), smoothing=SmoothingConfig(window=1, travel_time=0.1))
     nav = SemanticNavigator(ScriptedClassifier(["road"] * 3 + ["enter_intersection"] * 20),
                             {"intersection": RecordingPolicy()}, cfg)
     nav.reset(None, plan, 0.0)
@@ -211,7 +226,7 @@ def test_an_entry_read_while_travelling_away_from_its_bearing_does_not_count():
     assert west[-1] == 0
     south_west = [s.subgoal for s in run(nav, 3, velocity=(-0.6, -1.0))]  # 31 deg off the bearing
     assert south_west[-1] == 1
-    ungated = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, heading_tolerance=None)
+    ungated = NavigatorConfig(cursor=undwelt(confirm_steps=2, heading_tolerance=None), smoothing=RAW)
     nav = SemanticNavigator(ScriptedClassifier(["road"] * 3 + ["enter_intersection"] * 20),
                             {"intersection": RecordingPolicy()}, ungated)
     nav.reset(None, plan, 0.0)
@@ -221,8 +236,8 @@ def test_an_entry_read_while_travelling_away_from_its_bearing_does_not_count():
 def test_a_short_read_of_the_next_landmark_does_not_end_settling():
     """An approach_bridge read for 2 steps in an intersection's exit road (a false reading
     there) does not stop the robot short of the road; 3 steps do, with settle_exit_steps 3."""
-    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time_open=5.0,
-                          settle_exit_steps=3)
+    cfg = NavigatorConfig(cursor=undwelt(confirm_steps=1), smoothing=RAW,
+                          settle=SettleConfig(duration_open=5.0, beyond_steps=3))
     nav, policies = navigator(["approach_bridge", "on_bridge", "exit_bridge", "road"] + ["enter_intersection"] * 2
                               + ["road"] * 3 + ["enter_intersection"] * 3 + ["road"] * 3, cfg)
     run(nav, 9)
@@ -252,7 +267,7 @@ def test_on_a_road_the_policy_follows_the_open_road_nearest_the_bearing_never_ba
                  PlanStep("enter_intersection", "in_intersection", south)])
     policy = RecordingPolicy()
     nav = SemanticNavigator(ScriptedClassifier(["road"]), {"intersection": policy},
-                            NavigatorConfig(heading_time=0.1))
+                            NavigatorConfig(smoothing=SmoothingConfig(travel_time=0.1)))
     nav.reset(None, plan, 0.0)
     west, yaw = np.array([-1.0, 0.0]), np.pi
     for _ in range(5):
@@ -264,13 +279,14 @@ def test_on_a_road_the_policy_follows_the_open_road_nearest_the_bearing_never_ba
     assert np.isclose(policy.calls[-1][3], south)
 
     off = SemanticNavigator(ScriptedClassifier(["road"]), {"intersection": policy},
-                            NavigatorConfig(heading_time=0.1, steer=False))
+                            NavigatorConfig(smoothing=SmoothingConfig(travel_time=0.1),
+                                            steering=SteeringConfig(open_way=False)))
     off.reset(None, plan, 0.0)
     for _ in range(5):
         off.step(_corridor_scan([0.0, 180.0], yaw), yaw, west)
     assert np.isclose(policy.calls[-1][3], south)
 
-    nav, policies = navigator(["approach_bridge"], NavigatorConfig(heading_time=0.1))
+    nav, policies = navigator(["approach_bridge"], NavigatorConfig(smoothing=SmoothingConfig(travel_time=0.1)))
     for _ in range(5):
         nav.step(_corridor_scan([0.0, 180.0], yaw), yaw, west)
     assert np.isclose(policies["bridge"].calls[-1][3], CROSS.steps[0].bearing)
@@ -283,7 +299,8 @@ def test_a_crossing_that_never_showed_three_arms_was_a_bend_and_is_undone():
     plan = Plan([PlanStep("road", "enter_intersection", 0.0), PlanStep("enter_intersection", "in_intersection", 0.0),
                  PlanStep("in_intersection", "exit_intersection", 0.0), PlanStep("exit_intersection", "road", 0.0)])
     crossing = ["road"] * 3 + ["enter_intersection"] * 3 + ["in_intersection"] * 3 + ["exit_intersection"] * 3
-    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, heading_tolerance=None, steer=False)
+    cfg = NavigatorConfig(cursor=undwelt(confirm_steps=2, heading_tolerance=None), smoothing=RAW,
+                          steering=SteeringConfig(open_way=False))
 
     def cross(open_world_deg):
         nav = SemanticNavigator(ScriptedClassifier(crossing + ["road"]), {"intersection": RecordingPolicy()}, cfg)
@@ -296,15 +313,15 @@ def test_a_crossing_that_never_showed_three_arms_was_a_bend_and_is_undone():
     junction = cross([180.0, 90.0, 0.0])
     assert junction[-1] == 3
     off = SemanticNavigator(ScriptedClassifier(crossing), {"intersection": RecordingPolicy()},
-                            NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2,
-                                            heading_tolerance=None, steer=False, junction_arms=0))
+                            NavigatorConfig(cursor=undwelt(confirm_steps=2, heading_tolerance=None, junction_arms=0),
+                                            smoothing=RAW, steering=SteeringConfig(open_way=False)))
     off.reset(None, plan, 0.0)
     assert [off.step(_corridor_scan([180.0, 90.0], 0.0), 0.0, np.array([1.0, 0.0]))[1].subgoal
             for _ in crossing][-1] == 3
 
 
 def test_open_directions_counts_circular_runs_of_at_least_two_beams():
-    from semnav.nav.navigator import open_directions
+    from semnav.nav.geometry import open_directions
 
     def mask(text):
         return np.array([c == "#" for c in text])
@@ -321,7 +338,7 @@ def test_past_facade_middle_on_a_known_wall(wall_y, yaw_deg):
     """A 10 m wall 3 m to the side: not past its middle before x = 5, past it from 5.5 m
     whatever the robot's heading or side, and not any more within 3 m of the wall's end
     (the end of a facade is no place to stop). No wall, no middle."""
-    from semnav.nav.navigator import past_facade_middle
+    from semnav.nav.geometry import past_facade_middle
     from semnav.sensors.raycast import reference_scan
     from semnav.sensors.scan import ScanSpec
 
@@ -345,8 +362,9 @@ def test_settling_along_a_final_facade_ends_at_its_middle():
     for middle, driven in ((True, 10), (False, len(xs))):
         policy = RecordingPolicy()
         nav = SemanticNavigator(ScriptedClassifier(["along_building"]), {"building": policy},
-                                NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time=9.0,
-                                                facade_middle=middle, steer=False))
+                                NavigatorConfig(cursor=undwelt(confirm_steps=1), smoothing=RAW,
+                                                settle=SettleConfig(duration=9.0), facade=FacadeConfig(middle=middle),
+                                                steering=SteeringConfig(open_way=False)))
         nav.reset(None, plan, 0.0)
         for scan in scans:
             nav.step(scan, 0.0, np.array([2.0, 0.0]))
@@ -356,8 +374,8 @@ def test_settling_along_a_final_facade_ends_at_its_middle():
 def _settling_calls(beyond_steps, credit):
     """Policy calls after the final road is named, when `beyond_steps` readings of a region
     beyond it (the next junction's arm) came just before: 1 s of settling at 10 Hz."""
-    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time_open=1.0,
-                          settle_exit_steps=100, settle_credit=credit)
+    cfg = NavigatorConfig(cursor=undwelt(confirm_steps=1), smoothing=RAW,
+                          settle=SettleConfig(duration_open=1.0, beyond_steps=100, credit_beyond=credit))
     labels = ["approach_bridge", "on_bridge", "exit_bridge"] + ["enter_intersection"] * beyond_steps + ["road"] * 30
     nav, policies = navigator(labels, cfg)
     run(nav, 3 + beyond_steps)
@@ -387,7 +405,8 @@ def test_in_a_junction_core_the_policy_is_steered_down_the_open_arm_nearest_the_
     for steer_from, expected in ((("road", "in_intersection"), 10.0), (("road",), 20.0)):
         policy = RecordingPolicy()
         nav = SemanticNavigator(ScriptedClassifier(["in_intersection"]), {"intersection": policy},
-                                NavigatorConfig(heading_time=0.1, steer_from=steer_from))
+                                NavigatorConfig(smoothing=SmoothingConfig(travel_time=0.1),
+                                                steering=SteeringConfig(steer_from=steer_from)))
         nav.reset(None, plan, 0.0)
         for _ in range(5):
             nav.step(scan, 0.0, np.array([1.0, 0.0]))
@@ -400,8 +419,8 @@ def test_a_final_road_never_named_ends_after_beyond_time_read_beyond_it():
     with the rule off it keeps driving the last pair's policy."""
     labels = ["approach_bridge", "on_bridge", "exit_bridge"] + ["enter_intersection"] * 40
     for credit in (True, False):
-        cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=1, settle_time_open=1.0,
-                              settle_exit_steps=100, beyond_time=1.0 if credit else None)
+        cfg = NavigatorConfig(cursor=undwelt(confirm_steps=1, beyond_time=1.0 if credit else None), smoothing=RAW,
+                              settle=SettleConfig(duration_open=1.0, beyond_steps=100))
         nav, policies = navigator(labels, cfg)
         states = run(nav, 3 + 9)
         assert states[-1].subgoal == 2 and len(policies["bridge"].calls) == 12
@@ -422,8 +441,8 @@ def test_a_corner_seen_again_right_after_rounding_it_is_not_the_next_corner(faca
                  PlanStep("around_building", "along_building", 0.0)])
     labels = (["past_building"] * 3 + ["around_building"] * 5 + ["along_building"] * facade_steps
               + ["around_building"] * 10)
-    cfg = NavigatorConfig(min_dwell=0.0, smoothing_window=1, confirm_steps=2, return_dwell=return_dwell,
-                          heading_tolerance=None)
+    cfg = NavigatorConfig(cursor=undwelt(confirm_steps=2, return_dwell=return_dwell, heading_tolerance=None),
+                          smoothing=RAW)
     nav = SemanticNavigator(ScriptedClassifier(labels), {"building": RecordingPolicy()}, cfg)
     nav.reset(None, plan, 0.0)
     assert run(nav, len(labels))[-1].subgoal == expected

@@ -212,7 +212,7 @@ def live_smoothing() -> tuple[int, str]:
         smoother = _perception().BehaviourSmoother()
         return smoother.window, smoother.method
     cfg = NavigatorConfig()
-    return cfg.smoothing_window, cfg.smoothing
+    return cfg.smoothing.window, cfg.smoothing.method
 
 
 def run_replay(args) -> int:
