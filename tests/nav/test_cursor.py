@@ -173,7 +173,8 @@ def test_a_corner_read_again_right_after_rounding_it_is_that_corner():
 # A building rounded anticlockwise: east along its south facade, round the south-east corner,
 # north along the east facade (tests/nav/test_facade.py draws it on a map).
 ROUND = Plan([PlanStep("road", "open_space", -np.pi / 2), PlanStep("open_space", "past_building", np.pi / 2),
-              PlanStep("past_building", "along_building", np.pi / 2), PlanStep("along_building", "around_building", 0.0),
+              PlanStep("past_building", "along_building", np.pi / 2),
+              PlanStep("along_building", "around_building", 0.0),
               PlanStep("around_building", "along_building", np.pi / 2)])
 ON_EAST_FACADE = Wall(direction=np.pi, distance=2.0)  # the building to the west: the way along it is north
 
@@ -182,7 +183,7 @@ def _met_at_the_corner(facade: FacadeConfig) -> Drive:
     drive = Drive(ROUND, CursorConfig(min_dwell=0.0, confirm_steps=1, heading_tolerance=None), facade=facade)
     drive.cursor.position = 2  # past -> along: the robot reaches the building on its east facade
     assert drive(["along_building"], wall=ON_EAST_FACADE)[0][1:] == (2, [Transition.BACKTRACK])
-    assert drive.cursor.facade_sense() == -1  # going back round the corner, clockwise
+    assert drive.cursor.facade_sense(0.0) == -1  # going back round the corner, clockwise
     return drive
 
 
@@ -193,6 +194,16 @@ def test_a_robot_met_at_the_corner_goes_back_then_on_from_where_it_is():
     assert got[0][1:] == (5, [Transition.FACADE_BEYOND_CORNER]) and got[0][0] is Phase.SETTLE
     assert drive.cursor.back_since is None
     assert drive.cursor.facade_ref == pytest.approx(0.0)  # the first facade ran east
+
+
+def test_a_timed_out_backtrack_steers_the_plan_sense_again():
+    """Backtracking for up to 1 s: a robot that has not found the first facade by then
+    goes on in the plan's sense, also while it reads no facade (the sense was kept
+    reversed until the next confirmed step)."""
+    drive = _met_at_the_corner(FacadeConfig(backtrack_time=1.0))
+    drive(["around_building"] * 4)  # t = 0.25 .. 1.0 s: back round the corner, not found
+    assert drive.cursor.facade_sense(0.75) == -1
+    assert drive.cursor.position == 2 and drive.cursor.facade_sense(1.0) == 1  # 1 s since the backtrack began
 
 
 def test_a_quarter_turn_round_puts_the_corner_behind_and_more_stops_the_robot():

@@ -143,6 +143,22 @@ def test_the_facade_beyond_the_corner_is_recognised(yaw, ahead):
     assert nav.cursor.position == 3
 
 
+def test_a_timed_out_backtrack_hands_the_policy_the_plan_sense_again():
+    """A robot met at the corner (on the east facade, heading south) goes back south, the
+    sense reversed, for backtrack_time (1 s); reading the corner all the while, it is then
+    handed the way north along the wall in the plan's sense, not sent back for ever."""
+    nav, policy = _navigator(ANTICLOCKWISE, "along_building", cursor=CURSOR, facade=FacadeConfig(backtrack_time=1.0))
+    nav.cursor.position = 2  # past -> along
+    scan, yaw = _wall_on_the_right(nav.config.facade.standoff), 1.5 * np.pi  # heading south, the wall west
+    nav.step(scan, yaw, np.zeros(2))
+    assert nav.cursor.back_since == 0.0 and policy.bearings[-1] == pytest.approx(-np.pi / 2)
+    nav.classifier.label = "around_building"
+    for _ in range(15):  # 1.5 s
+        nav.step(scan, yaw, np.zeros(2))
+    assert policy.bearings[5] == pytest.approx(-np.pi / 2) and policy.bearings[-1] == pytest.approx(np.pi / 2)
+    assert nav.cursor.position == 2
+
+
 def test_the_first_facade_is_remembered_in_the_plan_sense():
     """Anticlockwise, wall on the right: the way along it is straight back (yaw + pi)."""
     nav, _ = _navigator(ANTICLOCKWISE, "along_building", cursor=CURSOR)
@@ -173,7 +189,8 @@ def test_rounding_another_corner_stops_the_robot():
     accel, _ = nav.step(_wall_on_the_right(2.0), 0.0, np.array([1.0, 0.0]))  # the wall runs west: half a turn
     assert nav.cursor.phase is Phase.BRAKE and nav.cursor.position == 5
     np.testing.assert_allclose(accel, [-nav.config.stop_gain, 0.0])
-    nav, _ = _navigator(ANTICLOCKWISE, "around_building", policy_accel=(2.0, 0.0), facade=FacadeConfig(max_rounding=None))
+    nav, _ = _navigator(ANTICLOCKWISE, "around_building", policy_accel=(2.0, 0.0),
+                        facade=FacadeConfig(max_rounding=None))
     nav.cursor.position, nav.cursor.facade_ref = 4, 0.0
     nav.step(_wall_on_the_right(2.0), 0.0, np.array([1.0, 0.0]))
     assert nav.cursor.phase is Phase.FOLLOW and nav.cursor.position == 4

@@ -324,7 +324,7 @@ class PlanCursor:
     facade_ref: float | None = None  # rad, the way along the plan's first facade of this building, in its sense
     back_since: float | None = None  # s, since when the robot goes back to the plan's first facade
     history: list[tuple[float, str, int]] = field(default_factory=list)  # (t s, behaviour, position) on changes
-    _confirming: _Confirmation = field(default_factory=_Confirmation)
+    _confirming: _Confirmation = field(default_factory=_Confirmation, init=False, repr=False)
 
     def __post_init__(self) -> None:
         self.senses = rounding_senses(self.plan)
@@ -347,11 +347,13 @@ class PlanCursor:
     def status(self) -> Status:
         return STATUS_OF_PHASE[self.phase]
 
-    def facade_sense(self) -> int:
+    def facade_sense(self, t: float) -> int:
         """The sense (+1 counter-clockwise, -1 clockwise, 0: none) in which the steering
-        goes round the building of the active step: the plan's, reversed while the robot
-        goes back to the plan's first facade."""
-        return self.senses[self.active_index] * (-1 if self.back_since is not None else 1)
+        goes round the building of the active step at time `t` (s): the plan's, reversed
+        while the robot goes back to the plan's first facade (for `backtrack_time` at most:
+        a timed-out backtrack goes on in the plan's sense, also before the next step is
+        confirmed)."""
+        return self.senses[self.active_index] * (-1 if self._going_back(t) else 1)
 
     # --- one control step ------------------------------------------------------------------------
     def step(self, t: float, current: str, ranges: np.ndarray, wall: Wall | None, travel: TravelAverage,
@@ -464,6 +466,9 @@ class PlanCursor:
             return False
         self.back_since = t if self.back_since is None else self.back_since
         return t - self.back_since < self.facade.backtrack_time
+
+    def _going_back(self, t: float) -> bool:
+        return self.back_since is not None and t - self.back_since < self.facade.backtrack_time
 
     def _advance_to(self, t: float, reached: int, ahead: int, wall: Wall | None) -> Transition:
         """Move past the confirmed step `reached` (and `ahead` more), or back to a bend's

@@ -268,7 +268,7 @@ class SemanticNavigator:
         request, policy_name = None, ""
         if cursor.phase in (Phase.FOLLOW, Phase.SETTLE):
             policy_name = LANDMARK_OF[active.goal] or LANDMARK_OF[active.start] or self.config.fallback_landmark
-            bearing, self._wall_tangent = self.steering.bearing(active, cursor.facade_sense(), ranges, yaw, wall,
+            bearing, self._wall_tangent = self.steering.bearing(active, cursor.facade_sense(t), ranges, yaw, wall,
                                                                 self.travel)
             request = (BEHAVIOUR_ID[current], BEHAVIOUR_ID[active.start], BEHAVIOUR_ID[active.goal], bearing)
             if cursor.phase is Phase.FOLLOW:
