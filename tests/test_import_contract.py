@@ -4,7 +4,7 @@ layers, never up, and no two modules import each other, directly or round a loop
 The graph is read from the source with `ast`, not by importing it, so that it holds every
 import: module-level ones, function-local ones (which hide a cycle from Python, not from a
 reader), relative ones, and the "semnav.pkg.module[:name]" strings of the registries that
-`importlib.import_module` loads (nav.method.METHODS, bench.BENCHES, cli.COMMAND_MODULES).
+`importlib.import_module` loads (experiments.methods.METHODS, bench.BENCHES, cli.COMMAND_MODULES).
 
 Layers, bottom to top (DESIGN.md section 2):
 
@@ -48,12 +48,6 @@ FOUNDATION = 0
 # removes it. Nothing else may run up the layers; an entry whose import is gone fails
 # `test_every_allowed_violation_still_exists`, so that the list only shrinks.
 ALLOWED: dict[tuple[str, str], str] = {
-    # The mission runner and its judge belong together in experiments; the runner moves
-    # there with the one runner over a simulator protocol (issue 19, point 2).
-    ("semnav.nav.mission", "semnav.experiments.judge"): "issue 19, point 2: the runner moves to experiments",
-    # `semnav missions` (nav/commands.py) writes a table with its run record; it moves
-    # with the runner (issue 19, point 2).
-    ("semnav.nav.commands", "semnav.experiments.records"): "issue 19, point 2: the missions command moves with the runner",
     # Point cloud -> scan is the sensors' job (DESIGN.md section 2: "point cloud -> scan
     # with a ground-relative height band"), but it sits in io/pc2scan.py, which another
     # change is editing; it moves to semnav.sensors once that lands (issue 19, point 3).
@@ -62,13 +56,7 @@ ALLOWED: dict[tuple[str, str], str] = {
 
 # Known loops between modules, each broken at one edge named here with the issue that
 # removes it; a new loop fails `test_no_import_cycles_between_modules`.
-ALLOWED_LOOP_EDGES: dict[tuple[str, str], str] = {
-    # nav.method's METHODS registry names the navigator and the baseline as strings, and
-    # both import nav.method for the Method interface: a loop closed by importlib. One
-    # registry of methods, above the methods it names (issue 19, point 2), removes it.
-    ("semnav.nav.method", "semnav.nav.baseline"): "issue 19, point 2: one registry of methods",
-    ("semnav.nav.method", "semnav.nav.navigator"): "issue 19, point 2: one registry of methods",
-}
+ALLOWED_LOOP_EDGES: dict[tuple[str, str], str] = {}
 
 
 def modules(root: Path = SRC) -> dict[str, tuple[Path, bool]]:

@@ -17,7 +17,7 @@ COMMAND_MODULES = (
     "semnav.perception.commands",
     "semnav.maps.commands",
     "semnav.policy.commands",
-    "semnav.nav.commands",
+    "semnav.experiments.mission_commands",
     "semnav.experiments.commands",
     "semnav.io.commands",
     "semnav.sim3d.commands",

@@ -27,10 +27,10 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from semnav.experiments.figures import run_methods
+    from semnav.experiments.mission_figure import save_mission_figure
     from semnav.maps.distortions import parse_distortions
     from semnav.maps.missions import sample_missions
     from semnav.maps.overhead import OverheadMap
-    from semnav.nav.figure import save_mission_figure
     from semnav.world.towns import make_town
 
     t0 = time.perf_counter()

@@ -1,8 +1,9 @@
 """The held-out sets are declared once and share nothing with the validation sets or the
 tables' own towns and missions."""
 
-from semnav.experiments.reproduce import (EVAL_TOWN_SEED, HELDOUT_DISTORTIONS, HELDOUT_MISSION_SEEDS, HELDOUT_TOWNS,
-                                          VALIDATION, ReproduceConfig, cell_stats, table_trials)
+from semnav.experiments.conditions import EVAL_TOWN_SEED
+from semnav.experiments.reproduce import (HELDOUT_DISTORTIONS, HELDOUT_MISSION_SEEDS, HELDOUT_TOWNS, VALIDATION,
+                                          ReproduceConfig, cell_stats, table_trials)
 
 
 def test_heldout_is_disjoint_from_validation_and_tables():

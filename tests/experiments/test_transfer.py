@@ -14,8 +14,9 @@ from semnav.nav.method import Status  # noqa: E402
 from semnav.sim3d.lidar import LidarConfig  # noqa: E402
 from semnav.sim3d.sim import Sim3D, Sim3DConfig  # noqa: E402
 from semnav.maps.distortions import TABLE1_CONDITIONS  # noqa: E402
-from semnav.experiments.transfer import (CAR_START_CLEARANCE, baseline_method, condition_missions,  # noqa: E402
-                                   condition_world, given_map_and_plan, run_mission_3d, run_missions_3d, run_transfer)
+from semnav.experiments.transfer import (CAR_START_CLEARANCE, car_given, car_missions, condition_world,  # noqa: E402
+                                         run_mission_3d, run_missions_3d, run_transfer)
+from semnav.nav.baseline import WaypointBaseline  # noqa: E402
 from semnav.world.scenarios import make_scenario  # noqa: E402
 
 # The baseline does not read the scan: a coarse LiDAR keeps these runs short.
@@ -85,7 +86,7 @@ def test_car_crosses_a_bridge_with_the_baseline(bridge_case):
     """The waypoint baseline on the true map drives the car over the bridge: every plan
     behaviour in order, no collision, no water, judged by ground truth."""
     sim, omap, mission = bridge_case
-    r = run_mission_3d(sim, omap, mission, baseline_method(), omap, mission.plan, distortion="none")
+    r = run_mission_3d(sim, omap, mission, WaypointBaseline(), omap, mission.plan, distortion="none")
     assert r["success"], r
     assert r["visited"] == r["route_length"] == 4 and r["distortion"] == "none"
     assert r["final_segment"] == mission.route[-1] and r["label_success"]
@@ -170,8 +171,6 @@ def test_the_baseline_drives_the_same_without_its_lidar_simulated(bridge_case, m
     """The waypoint baseline declares `uses_scan = False`, so the 3D runner does not cast
     its rays; its trials are the very trials of a run that simulates its LiDAR."""
     import semnav.sim3d.sim as sim3d_sim
-    from semnav.nav.baseline import WaypointBaseline
-
     sim, omap, missions, given = _two_bridge_missions(bridge_case)
     assert WaypointBaseline.uses_scan is False
     unsensed = run_missions_3d(sim, omap, missions, [WaypointBaseline() for _ in missions], given, [0, 1])
@@ -204,8 +203,8 @@ def test_table1_in_3d_runs_the_twelve_distortions_and_shares_the_skew30_missions
 
 def test_each_row_draws_its_own_distortion_of_the_given_map():
     _, omap, _ = condition_world("suburban")
-    mission = condition_missions("suburban", "short", 0, 1)[0]
-    maps = {d: given_map_and_plan(omap, mission, 0, 0, distortion=d)[0] for d in ("rotation:45", "skew:30", "none")}
+    mission = car_missions("suburban", "short", 0, 1)[0]
+    maps = {d: car_given(omap, mission, 0, 0, d)[0] for d in ("rotation:45", "skew:30", "none")}
     centre = {d: np.mean([s.centroid for s in m.segments], axis=0) for d, m in maps.items()}
     true = np.mean([s.centroid for s in omap.segments], axis=0)
     assert np.allclose(centre["none"], true)

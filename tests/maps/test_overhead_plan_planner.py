@@ -23,16 +23,6 @@ from semnav.world.towns import make_town
 from worlds import straight_bridge
 
 
-@pytest.fixture(scope="module")
-def world():
-    return make_town("suburban", 0)
-
-
-@pytest.fixture(scope="module")
-def omap(world):
-    return OverheadMap.from_world(world)
-
-
 def _shoelace_centroid(poly) -> np.ndarray:
     def ring(c):
         x, y = c[:-1, 0], c[:-1, 1]

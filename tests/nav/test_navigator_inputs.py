@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from semnav.maps.missions import sample_missions
 from semnav.maps.overhead import OverheadMap
 from semnav.nav.method import Observation, Status
-from semnav.nav.mission import run_missions
+from semnav.experiments.runner import run_missions
 from semnav.nav.navigator import NavigatorConfig, SemanticNavigator
 from semnav.world.towns import make_town
 

@@ -341,6 +341,31 @@ def test_both_patterns_see_the_railings_on_a_deck():
     assert np.abs(scans[0] - scans[1]).max() < 0.6
 
 
+@pytest.mark.parametrize("pattern", ["spinning32", "mid360"])
+def test_casting_only_the_scans_rays_gives_the_same_scan(pattern):
+    """`scan_rays_only` casts the rays in the beams' windows and in the ground sectors under
+    them (40% of a frame): on rural ground, over decks and past buildings the scans equal
+    the whole frame's, bit for bit (range noise off, so both draw none)."""
+    from dataclasses import replace
+
+    from semnav.sim3d.lidar import directions, scan_ray_mask
+
+    world = make_town("rural", 0)
+    cfg = replace(LidarConfig.preset(pattern), range_noise=0.0)
+    full = Sim3D(world, Sim3DConfig(lidar=cfg))
+    lean = Sim3D(world, Sim3DConfig(lidar=replace(cfg, scan_rays_only=True)), scene=full.scene)
+    share = scan_ray_mask(directions(cfg), cfg, ScanSpec()).mean()
+    assert 0.35 < share < 0.45
+    for pose in [(-60.0, 5.0, 0.3), (10.0, -40.0, 1.9), (45.0, 30.0, -2.5)]:
+        a, b = full.reset(*pose), lean.reset(*pose)
+        for _ in range(4):
+            np.testing.assert_array_equal(a.scan, b.scan)
+            assert len(b.cloud.points) < 0.5 * len(a.cloud.points)
+            a, b = full.step(np.array([1.0, 0.5])), lean.step(np.array([1.0, 0.5]))
+    with pytest.raises(ConfigError):
+        Lidar3D(full.scene, replace(cfg, scan_rays_only=True))  # the rays depend on the scan they are cast for
+
+
 # --- many cars at once ---------------------------------------------------------------------
 
 def _two_fleets(base: Sim3D, starts: list) -> tuple[list, list]:

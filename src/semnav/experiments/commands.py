@@ -55,9 +55,10 @@ def register(sub) -> None:
 def register_transfer(what) -> None:
     """Add `transfer` to the `semnav reproduce` subcommands (when the sim3d extra is installed)."""
     try:
-        from semnav.experiments.transfer import METHODS
+        import semnav.experiments.transfer  # noqa: F401  (needs the sim3d extra)
     except ImportError:
         return
+    from semnav.experiments.methods import method_names
 
     text = ("Tables I, II and III again in 3D: a car-like robot with a 32-channel LiDAR, on models trained in 2D "
             "only (needs the sim3d extra)")
@@ -71,7 +72,7 @@ def register_transfer(what) -> None:
     q.add_argument("--workers", type=int_in(1, 64), default=None,
                    help=f"local worker processes, 1 to 64 (default: all cores, {os.cpu_count()})")
     q.add_argument("--methods", default="semantic,baseline",
-                   help=f"comma-separated, of {', '.join(METHODS)} (default semantic,baseline; semantic-car is "
+                   help=f"comma-separated, of {', '.join(method_names('car'))} (default semantic,baseline; semantic-car is "
                         "the navigator on the car's own policies)")
     q.add_argument("--lidar", choices=("spinning32", "mid360"), default="spinning32", help="LiDAR pattern")
     q.set_defaults(func=run_transfer_command)
@@ -83,12 +84,13 @@ def run_transfer_command(args) -> int:
     from semnav.sim3d.lidar import LidarConfig
     from semnav.sim3d.sim import Sim3DConfig
     from semnav.errors import ConfigError
-    from semnav.experiments.transfer import method_factory, run_transfer
+    from semnav.experiments.methods import method_factory
+    from semnav.experiments.transfer import run_transfer
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     for m in methods:
-        method_factory(m)  # unknown names fail here, before any work
-    cfg = replace(Sim3DConfig(), lidar=LidarConfig.preset(args.lidar))
+        method_factory(m, "car")  # unknown names fail here, before any work
+    cfg = replace(Sim3DConfig(), lidar=replace(LidarConfig.preset(args.lidar), scan_rays_only=True))
     tables = [t.strip() for t in args.tables.split(",") if t.strip()]
     if not methods or not tables:
         raise ConfigError("--methods and --tables must each name at least one entry")
@@ -101,12 +103,14 @@ def run_transfer_command(args) -> int:
 
 def _config(args):
     from semnav.errors import ConfigError
-    from semnav.experiments.reproduce import METHODS, ReproduceConfig
+    from semnav.experiments.methods import method_names
+    from semnav.experiments.reproduce import ReproduceConfig
 
+    known = method_names("disk")
     methods = tuple(m.strip() for m in args.methods.split(",") if m.strip())
-    unknown = [m for m in methods if m not in METHODS]
+    unknown = [m for m in methods if m not in known]
     if unknown or not methods:
-        raise ConfigError(f"unknown method {unknown[0] if unknown else '(none)'}; expected some of {', '.join(METHODS)}")
+        raise ConfigError(f"unknown method {unknown[0] if unknown else '(none)'}; expected some of {', '.join(known)}")
     return ReproduceConfig(trials=args.trials, seed=args.seed, workers=args.workers, backend=args.backend,
                            ray_address=args.ray_address, methods=methods)
 

@@ -24,9 +24,9 @@ def run_methods(world, omap, mission, distortion: str, methods=("semantic", "bas
                 seed: int = FIGURE_SEED) -> list:
     """One mission with each method in turn, on the map distorted by `distortion` (maps
     kept on the results, for figures)."""
+    from semnav.experiments.methods import method_factory
+    from semnav.experiments.runner import run_missions
     from semnav.maps.distortions import parse_distortions
-    from semnav.nav.method import method_factory
-    from semnav.nav.mission import run_missions
 
     out = []
     for name in methods:
@@ -87,7 +87,7 @@ def save_recognition_figure(world, result, path: str | Path, title: str = "seman
 def make_figures(out: str | Path) -> list[Path]:
     from semnav.maps.missions import sample_missions
     from semnav.maps.overhead import OverheadMap
-    from semnav.nav.figure import save_mission_figure
+    from semnav.experiments.mission_figure import save_mission_figure
     from semnav.world.towns import make_town
 
     out = Path(out)
@@ -115,15 +115,15 @@ def make_3d_figure(path: str | Path, condition: str = "suburban", plan: str = "l
     """One 3D transfer mission of the semantic method (the car, its 3D LiDAR), drawn as
     Fig. 8: the trajectory over the town coloured by the recognised behaviour, beside the
     recognised and true timelines."""
-    from semnav.experiments.transfer import (SKEW30, _simulator, condition_missions, condition_world,
-                                             given_map_and_plan, run_missions_3d, semantic_method)
-    from semnav.sim3d.sim import Sim3DConfig
+    from semnav.experiments.methods import semantic_car_navigator
+    from semnav.experiments.transfer import (SKEW30, TRANSFER_SIM, car_given, car_missions, condition_simulator,
+                                             condition_world, run_missions_3d)
 
     world, omap, _ = condition_world(condition)
-    mission = condition_missions(condition, plan, FIGURE_SEED, index + 1)[index]
-    given = given_map_and_plan(omap, mission, index, FIGURE_SEED)
-    (row,) = run_missions_3d(_simulator(condition, Sim3DConfig()), omap, [mission], [semantic_method()], [given],
-                             [index], SKEW30, keep_tracks=True)
+    mission = car_missions(condition, plan, FIGURE_SEED, index + 1)[index]
+    given = car_given(omap, mission, index, FIGURE_SEED)
+    (row,) = run_missions_3d(condition_simulator(condition, TRANSFER_SIM), omap, [mission],
+                             [semantic_car_navigator()], [given], [index], SKEW30, keep_tracks=True)
     result = SimpleNamespace(trajectory=row["trajectory"], method_info=row["method_info"],
                              behaviours=row["behaviours"], success=row["success"], reason=row["reason"],
                              detail=row["detail"], mission=mission)

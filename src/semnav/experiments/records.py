@@ -31,9 +31,9 @@ def run_record() -> dict:
     """The configs (as their defaults stand in this checkout), model hashes and library
     versions, JSON-ready."""
     from semnav.artifacts import library_versions
+    from semnav.experiments.runner import RunConfig
     from semnav.maps.missions import MissionConfig
     from semnav.nav.baseline import PurePursuitConfig
-    from semnav.nav.mission import RunConfig
     from semnav.nav.navigator import NavigatorConfig
 
     configs = {"run": RunConfig(), "navigator": NavigatorConfig(), "baseline": PurePursuitConfig(),

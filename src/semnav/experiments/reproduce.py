@@ -18,20 +18,15 @@ import csv
 import io
 import json
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 from semnav.artifacts import atomic_path
 from semnav.experiments import paper
+from semnav.experiments.conditions import PLANS, SKEW30, condition_missions, condition_scene
 from semnav.experiments.stats import wilson_interval
 from semnav.experiments.sweep import Trial, run_sweep
 
-PLANS = ("short", "long")
-METHODS = ("semantic", "baseline")
-SKEW30 = "skew:30"
-CLUTTER_BOXES = 120  # static clutter boxes added to the town for Table III
-DYNAMIC_AGENTS = 30  # moving agents on the roads for Table III's dynamic column
-EVAL_TOWN_SEED = 0  # the towns' seed for every table (suburban seed 0 is the training town)
+METHODS = ("semantic", "baseline")  # what the tables compare (semnav.experiments.methods names them all)
 
 # Where navigator rules are tuned, and where they are judged (issues 19 and 20). A rule is
 # measured on VALIDATION (town, town seed, mission seed) and kept only if it also helps on
@@ -89,43 +84,16 @@ def table_trials(table: str, cfg: ReproduceConfig) -> list[Trial]:
 
 # --- running a chunk of trials (in a worker process) ------------------------------------------
 
-@lru_cache(maxsize=8)
-def _scene(town: str, clutter: str):
-    """(true world, overhead map of the clean world, dynamic agents or None). `town` is a
-    town name (at EVAL_TOWN_SEED) or "name:seed"."""
-    from semnav.maps.overhead import OverheadMap
-    from semnav.world.clutter import make_dynamic_agents, with_static_clutter
-    from semnav.world.towns import make_town
-
-    name, _, seed = town.partition(":")
-    clean = make_town(name, int(seed) if seed else EVAL_TOWN_SEED)
-    omap = OverheadMap.from_world(clean)
-    world, dynamic = clean, None
-    if clutter in ("static", "dynamic"):
-        world = with_static_clutter(clean, CLUTTER_BOXES, seed=EVAL_TOWN_SEED)
-    if clutter == "dynamic":
-        dynamic = make_dynamic_agents(clean, DYNAMIC_AGENTS, seed=EVAL_TOWN_SEED)
-    return world, omap, dynamic
-
-
-@lru_cache(maxsize=64)
-def _missions(town: str, clutter: str, plan: str, seed: int, n: int) -> tuple:
-    from semnav.maps.missions import sample_missions
-
-    world, omap, _ = _scene(town, clutter)
-    return tuple(sample_missions(world, plan, n, seed, omap=omap))
-
-
 def run_trial_batch(batch: list[Trial]) -> list[dict]:
     """Run a chunk of trials of one cell; returns one JSON-able record per trial."""
+    from semnav.experiments.methods import method_factory
+    from semnav.experiments.runner import run_missions
     from semnav.maps.distortions import parse_distortions
-    from semnav.nav.method import method_factory
-    from semnav.nav.mission import run_missions
 
     t0 = batch[0]
-    world, omap, dynamic = _scene(t0.town, t0.clutter)
+    world, omap, dynamic = condition_scene(t0.town, t0.clutter)
     n_needed = max(t.index for t in batch) + 1
-    all_missions = _missions(t0.town, t0.clutter, t0.plan, t0.seed, n_needed)
+    all_missions = condition_missions(t0.town, t0.clutter, t0.plan, t0.seed, n_needed)
     missions = [all_missions[t.index] for t in batch]
     results = run_missions(world, missions, method_factory(t0.method), parse_distortions(t0.distortion),
                            seed=t0.seed, omap=omap, progress=False, mission_keys=[t.index for t in batch],

@@ -24,14 +24,12 @@ ray casting is most of a 3D step). Without the attribute a method is taken to re
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
 from enum import Enum
-from typing import Callable, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from semnav.errors import ConfigError
 from semnav.maps.overhead import OverheadMap
 from semnav.maps.plan import Plan
 
@@ -83,19 +81,3 @@ class Method(Protocol):
     def info(self) -> dict:
         """Anything worth recording about the method's state (current subgoal, ...)."""
         ...
-
-
-# Methods the command line can run: name -> "module:callable", each callable taking no
-# arguments and returning a fresh Method for one mission.
-METHODS: dict[str, str] = {
-    "baseline": "semnav.nav.baseline:WaypointBaseline",
-    "semantic": "semnav.nav.navigator:default_navigator",
-}
-
-
-def method_factory(name: str) -> Callable[[], Method]:
-    """The no-argument constructor of the method called `name` (see METHODS)."""
-    if name not in METHODS:
-        raise ConfigError(f"unknown method {name!r}; expected one of {', '.join(METHODS)}")
-    module, attr = METHODS[name].split(":")
-    return getattr(importlib.import_module(module), attr)

@@ -20,6 +20,7 @@ from semnav.sensors.raycast import RayCaster
 from semnav.sensors.scan import ScanSpec
 from semnav.sim.car import CarConfig, CarFleet, ControllerConfig
 from semnav.sim.dynamics import RobotConfig, step_double_integrator
+from semnav.sim.fleet import FleetFrame
 from semnav.sim.labeller import GroundTruthLabeller
 from semnav.world.clutter import DynamicAgents
 from semnav.world.model import World
@@ -113,6 +114,29 @@ class BatchSim:
             self.pos, self.vel, self.yaw = step_double_integrator(self.pos, self.vel, self.yaw, accel, self.robot)
         self.t += self.dt
         return self.sense()
+
+    # --- the mission runner's interface (semnav.sim.fleet.Fleet) ---------------------------
+
+    def start(self, poses: np.ndarray) -> FleetFrame:
+        """Every robot at rest at `poses` (N, 3: x, y, yaw); the first frame."""
+        poses = np.asarray(poses, dtype=np.float64).reshape(self.n, 3)
+        return self._frame(self.reset(poses[:, :2], poses[:, 2]))
+
+    def advance(self, accel: np.ndarray, moving: np.ndarray, sense: np.ndarray | None = None) -> FleetFrame:
+        """One period for the `moving` robots; the others are held still. `sense` is not
+        used: a 2D scan costs little next to the step."""
+        moving = np.asarray(moving, dtype=bool)
+        held = np.flatnonzero(~moving)
+        if self.fleet is not None:
+            self.fleet.place(held, self.pos[held], self.yaw[held], 0.0)
+            self._read_fleet()
+        else:
+            self.vel[held] = 0.0
+        return self._frame(self.step(np.where(moving[:, None], accel, 0.0)))
+
+    def _frame(self, step: SimStep) -> FleetFrame:
+        return FleetFrame(np.column_stack([self.pos, self.yaw]), self.vel.copy(), step.scan, step.behaviour,
+                          step.collided, step.in_hazard)
 
     def touching(self, idx: np.ndarray) -> np.ndarray:
         """(len(idx),) whether robots `idx` touch an obstacle, a moving agent or water now."""

@@ -101,11 +101,16 @@ def bench_sim3d(quick: bool = False) -> dict:
     """Car-steps/s of the 3D simulator for 1, 16 and 64 cars in the rural town (32-channel
     LiDAR, 11,520 rays per car and step): `step_many` (every car's rays in one Embree call,
     clouds converted in one pass) against `Sim3D.step` car by car, the same cars from the
-    same starts in the same run, with the largest scan difference between the two."""
-    from semnav.sim3d.sim import Sim3D, step_many
+    same starts in the same run, with the largest scan difference between the two; and
+    `step_many` casting only the rays that can reach the scan (`scan_rays_only`, what the
+    transfer runs: the same scans, bit for bit without noise; with noise, its own draws)."""
+    from dataclasses import replace
+
+    from semnav.sim3d.sim import Sim3D, Sim3DConfig, step_many
 
     world = make_town("rural", 0)
     base = Sim3D(world)
+    lean = Sim3D(world, Sim3DConfig(lidar=replace(base.cfg.lidar, scan_rays_only=True)), scene=base.scene)
     starts = []
     for route in world.routes:  # spread along the roads, heading along them
         for f in np.linspace(0.05, 0.95, 8):
@@ -117,17 +122,19 @@ def bench_sim3d(quick: bool = False) -> dict:
         steps = 2 if quick else max(5, 320 // n)
         accel = np.tile([0.5, 0.1], (n, 1))
         rates, scans = {}, {}
-        for mode in ("batched", "one_by_one"):
-            sims = [base.fork(i) for i in range(n)]
+        for mode in ("batched", "one_by_one", "scan_rays"):
+            sims = [(lean if mode == "scan_rays" else base).fork(i) for i in range(n)]
             for s, p in zip(sims, starts[:n] if n <= len(starts) else starts * (n // len(starts) + 1)):
                 s.reset(*p)
             t0 = time.perf_counter()
             for _ in range(steps):
-                got = step_many(sims, accel) if mode == "batched" else [s.step(a) for s, a in zip(sims, accel)]
+                got = [s.step(a) for s, a in zip(sims, accel)] if mode == "one_by_one" else step_many(sims, accel)
             rates[mode] = n * steps / (time.perf_counter() - t0)
             scans[mode] = np.stack([g.scan for g in got])
         out["cars"][str(n)] = {"steps": steps, "batched_car_steps_per_s": round(rates["batched"], 1),
                                "one_by_one_car_steps_per_s": round(rates["one_by_one"], 1),
                                "ratio": round(rates["batched"] / rates["one_by_one"], 2),
+                               "scan_rays_car_steps_per_s": round(rates["scan_rays"], 1),
+                               "scan_rays_ratio": round(rates["scan_rays"] / rates["one_by_one"], 2),
                                "max_scan_diff_m": float(np.abs(scans["batched"] - scans["one_by_one"]).max())}
     return out

@@ -65,6 +65,8 @@ class LidarConfig:
     band: tuple[float, float] = (0.3, 2.5)  # m above the ground kept for the scan
     ground_relative: bool = True  # band above the ground under each point (issue 15); False: under the sensor
     beam_width: float | None = 2.0  # deg of azimuth around each beam whose nearest return it reads; None: its whole bin
+    scan_rays_only: bool = False  # cast only the rays whose returns can reach the scan (`scan_ray_mask`):
+    #                               the same scan from about 40% of the rays; the cloud holds only their returns
 
     def __post_init__(self) -> None:
         if self.pattern not in PATTERNS:
@@ -125,6 +127,36 @@ class LidarConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def scan_ray_mask(dirs: np.ndarray, cfg: LidarConfig, spec: ScanSpec, margin_deg: float = 0.05) -> np.ndarray:
+    """(N,) True for the sensor-frame directions whose returns can change the scan of `spec`.
+
+    A beam reads only the returns in its window (`LidarConfig.beam_conversion`); with the
+    ground-relative band, the ground under a point is estimated from the returns of its own
+    ground sector alone (`semnav.sensors.cloud`). So the rays that matter are those in a
+    ground sector that holds part of a window (those in a window, without the ground-relative
+    band): about 40% of a frame's. The scan of those rays equals the whole frame's, bit for
+    bit without range noise (a test); every interval is widened by `margin_deg` so that the
+    rounding of a return's azimuth never moves it out of the set."""
+    conv, k = cfg.beam_conversion(spec)
+    az = np.mod(np.arctan2(dirs[:, 1], dirs[:, 0]), 2 * np.pi)
+    margin = np.deg2rad(margin_deg)
+    inc = conv.angle_increment
+    starts = conv.angle_min + np.arange(0, conv.n_bins, k) * inc  # the windows [start, start + inc)
+    if conv.ground is not None:
+        width, n = 2 * np.pi / conv.ground.sectors, conv.ground.sectors
+        origin = 0.0
+    else:
+        width, n, origin = inc, conv.n_bins, conv.angle_min
+    used = np.zeros(n, dtype=bool)
+    for start in starts:
+        first = int(np.floor((start - margin - origin) / width))
+        last = int(np.floor((start + inc + margin - origin) / width))
+        used[np.arange(first, last + 1) % n] = True
+    lo = np.floor((az - margin - origin) / width).astype(np.int64) % n
+    hi = np.floor((az + margin - origin) / width).astype(np.int64) % n
+    return used[lo] | used[hi]
 
 
 def directions(cfg: LidarConfig, frame: int = 0) -> np.ndarray:
@@ -291,22 +323,34 @@ class Cloud:
 
 
 class Lidar3D:
-    """A LiDAR of `cfg` looking into one scene."""
+    """A LiDAR of `cfg` looking into one scene. With `cfg.scan_rays_only`, only the rays
+    whose returns can reach the scan of `spec` are cast (`scan_ray_mask`)."""
 
     def __init__(self, scene: Scene3D, cfg: LidarConfig = LidarConfig(), backend: str = "embree",
-                 seed: int = 0) -> None:
+                 seed: int = 0, spec: ScanSpec | None = None) -> None:
+        if cfg.scan_rays_only and spec is None:
+            raise ConfigError("LidarConfig.scan_rays_only needs the ScanSpec of the scan the rays are cast for")
         self.scene = scene
         self.cfg = cfg
+        self.spec = spec
         self.caster = make_caster(scene, backend)
         self.rng = np.random.default_rng(seed)
-        self._fixed = directions(cfg) if cfg.pattern == "spinning32" else None
+        self._fixed = self._kept(directions(cfg)) if cfg.pattern == "spinning32" else None
         self.frame = 0
+
+    def _kept(self, dirs: np.ndarray) -> np.ndarray:
+        return dirs[scan_ray_mask(dirs, self.cfg, self.spec)] if self.cfg.scan_rays_only else dirs
+
+    def next_directions(self) -> np.ndarray:
+        """The sensor-frame directions (N, 3) of the next frame; advances the frame counter."""
+        dirs = self._fixed if self._fixed is not None else self._kept(directions(self.cfg, self.frame))
+        self.frame += 1
+        return dirs
 
     def capture(self, position: np.ndarray, rotation: np.ndarray, cylinders: np.ndarray | None = None) -> Cloud:
         """One frame from a sensor at world `position` (3,) whose axes are the columns of
         `rotation` (3, 3); `cylinders` (K, 5) are moving agents in the world frame."""
-        dirs_s = self._fixed if self._fixed is not None else directions(self.cfg, self.frame)
-        self.frame += 1
+        dirs_s = self.next_directions()
         dirs_w = dirs_s @ np.asarray(rotation, np.float64).T
         origin = np.asarray(position, np.float64)
         t, face = self.caster.cast(np.broadcast_to(origin, dirs_w.shape), dirs_w)
@@ -354,14 +398,13 @@ def capture_many(lidars: Sequence["Lidar3D"], positions: Sequence[np.ndarray], r
     if n == 0:
         return []
     first = lidars[0]
-    if any(lid.caster is not first.caster or lid.cfg != first.cfg for lid in lidars):
+    if any(lid.caster is not first.caster or lid.cfg != first.cfg or lid.spec != first.spec for lid in lidars):
         raise ConfigError("capture_many needs LiDARs that share one ray caster and one LidarConfig "
                           "(forks of one Sim3D); capture them one by one otherwise")
     cylinders = [None] * n if cylinders is None else list(cylinders)
     dirs_s, dirs_w = [], []
     for lid, rot in zip(lidars, rotations):
-        d = lid._fixed if lid._fixed is not None else directions(lid.cfg, lid.frame)
-        lid.frame += 1
+        d = lid.next_directions()
         dirs_s.append(d)
         dirs_w.append(d @ np.asarray(rot, np.float64).T)
     counts = np.array([len(d) for d in dirs_s])

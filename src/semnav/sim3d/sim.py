@@ -31,6 +31,7 @@ import numpy as np
 from semnav.errors import ConfigError
 from semnav.sensors.scan import ScanSpec
 from semnav.sim.car import CarConfig, CarState, ControllerConfig, TrackingController, step_bicycle
+from semnav.sim.fleet import FleetFrame
 from semnav.sim.labeller import GroundTruthLabeller
 from semnav.sim3d.collision import CollisionChecker
 from semnav.sim3d.lidar import Cloud, Lidar3D, LidarConfig, capture_many, cloud_to_scan, clouds_to_scans
@@ -91,7 +92,7 @@ class Sim3D:
         self.world = world
         self.cfg = cfg
         self.scene = scene if scene is not None else build_scene(world, cfg.scene)
-        self.lidar = Lidar3D(self.scene, cfg.lidar, backend=cfg.backend, seed=seed)
+        self.lidar = Lidar3D(self.scene, cfg.lidar, backend=cfg.backend, seed=seed, spec=cfg.spec)
         self.collision = CollisionChecker(self.scene, cfg.car)
         self.controller = TrackingController(cfg.car, cfg.controller)
         self.labeller = GroundTruthLabeller(world)
@@ -195,3 +196,38 @@ def step_many(sims: Sequence[Sim3D], accels: np.ndarray, sense: Sequence[bool] |
         s.state = step_bicycle(s.state, steer, a_long, s.cfg.car)
         s.t += s.cfg.car.dt
     return observe_many(sims, sense)
+
+
+class Sim3DFleet:
+    """Many cars in the scene of one `Sim3D` (its forks, one per seed), stepped together
+    by `step_many`: the 3D simulator's side of the mission runner's interface
+    (`semnav.sim.fleet.Fleet`). A car not moving keeps its last state and frame."""
+
+    def __init__(self, sim: Sim3D, seeds: Sequence[int]) -> None:
+        self.cars = [sim.fork(int(seed)) for seed in seeds]
+        self._dt = sim.cfg.car.dt
+        self.steps: list[Step3D] = []
+
+    @property
+    def dt(self) -> float:
+        return self._dt
+
+    def start(self, poses: np.ndarray) -> FleetFrame:
+        poses = np.asarray(poses, dtype=np.float64).reshape(len(self.cars), 3)
+        self.steps = [car.reset(*pose) for car, pose in zip(self.cars, poses)]
+        return self._frame()
+
+    def advance(self, accel: np.ndarray, moving: np.ndarray, sense: np.ndarray | None = None) -> FleetFrame:
+        idx = np.flatnonzero(np.asarray(moving, dtype=bool))
+        sense = np.ones(len(self.cars), dtype=bool) if sense is None else np.asarray(sense, dtype=bool)
+        stepped = step_many([self.cars[i] for i in idx], np.asarray(accel, np.float64)[idx], sense[idx])
+        for i, st in zip(idx, stepped):
+            self.steps[i] = st
+        return self._frame()
+
+    def _frame(self) -> FleetFrame:
+        steps = self.steps
+        return FleetFrame(np.array([(st.state.x, st.state.y, st.state.yaw) for st in steps]),
+                          np.array([st.velocity for st in steps]), np.array([st.scan for st in steps]),
+                          np.array([st.behaviour for st in steps]), np.array([st.collided for st in steps]),
+                          np.array([st.in_water for st in steps]))

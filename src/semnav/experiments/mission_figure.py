@@ -18,7 +18,7 @@ from matplotlib.patches import Patch  # noqa: E402
 from semnav.artifacts import atomic_path  # noqa: E402
 from semnav.maps.overhead import OverheadMap  # noqa: E402
 from semnav.maps.planner import waypoints_for  # noqa: E402
-from semnav.nav.mission import MissionResult  # noqa: E402
+from semnav.experiments.runner import MissionResult  # noqa: E402
 from semnav.world.model import World  # noqa: E402
 from semnav.world.plot import BEHAVIOUR_COLOURS, draw_world  # noqa: E402
 

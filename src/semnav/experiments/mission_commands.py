@@ -27,8 +27,10 @@ def pose_triple(text: str) -> tuple[float, float, float]:
 
 
 def register(sub) -> None:
-    from semnav.nav.method import METHODS
+    from semnav.experiments.methods import method_names
     from semnav.world.towns import TOWNS
+
+    methods = method_names("disk")
 
     p = sub.add_parser("mission", help="run one mission with one or more methods and draw it (Fig. 1 style)",
                        description="Sample a seeded mission in a town (or take a plan file and a start pose), "
@@ -39,7 +41,7 @@ def register(sub) -> None:
     p.add_argument("--world", default=None, metavar="FILE.geojson",
                    help="run in this world file instead of --town/--seed (`semnav world --out` writes one)")
     p.add_argument("--seed", type=seed_int, default=0, help="town seed (default 0)")
-    p.add_argument("--method", action="append", choices=sorted(METHODS), default=None,
+    p.add_argument("--method", action="append", choices=methods, default=None,
                    help="method to run (repeatable; default baseline)")
     p.add_argument("--distortion", default="none", help="none, KIND:AMOUNT or several joined by + (e.g. rotation:30)")
     p.add_argument("--kind", choices=("short", "long"), default="short", help="mission length (default short)")
@@ -61,7 +63,7 @@ def register(sub) -> None:
     q.add_argument("--world", default=None, metavar="FILE.geojson",
                    help="run in this world file instead of --town/--seed (`semnav world --out` writes one)")
     q.add_argument("--seed", type=seed_int, default=0, help="town seed (default 0)")
-    q.add_argument("--method", choices=sorted(METHODS), default="baseline", help="method (default baseline)")
+    q.add_argument("--method", choices=methods, default="baseline", help="method (default baseline)")
     q.add_argument("--distortion", action="append", default=None,
                    help="none, KIND:AMOUNT, a + composition, or table1 (repeatable; default none)")
     q.add_argument("--kind", action="append", choices=("short", "long"), default=None,
@@ -115,8 +117,8 @@ def run_mission_cmd(args) -> int:
     from semnav.maps.distortions import parse_distortions
     from semnav.maps.missions import sample_missions
     from semnav.maps.overhead import OverheadMap
-    from semnav.nav.method import method_factory
-    from semnav.nav.mission import run_missions
+    from semnav.experiments.methods import method_factory
+    from semnav.experiments.runner import run_missions
 
     for path in (args.out, args.json):
         if path:
@@ -139,7 +141,7 @@ def run_mission_cmd(args) -> int:
         print(f"{r.method}: {'success' if r.success else 'failed'} ({r.reason}{': ' + r.detail if r.detail else ''}) "
               f"in {r.duration:.1f} s; plan {' -> '.join(mission.plan.behaviours)}")
     if args.out:
-        from semnav.nav.figure import save_mission_figure
+        from semnav.experiments.mission_figure import save_mission_figure
         save_mission_figure(world, results, args.out)
         print(f"wrote {args.out}")
     if args.json:
@@ -160,11 +162,12 @@ def run_missions_cmd(args) -> int:
     from pathlib import Path
 
     from semnav.artifacts import atomic_path
+    from semnav.experiments.records import run_record
     from semnav.maps.distortions import TABLE1_CONDITIONS, distortion_name, parse_distortions
     from semnav.maps.missions import sample_missions
     from semnav.maps.overhead import OverheadMap
-    from semnav.nav.method import method_factory
-    from semnav.nav.mission import label_success_rate, reason_counts, run_missions, success_rate
+    from semnav.experiments.methods import method_factory
+    from semnav.experiments.runner import label_success_rate, reason_counts, run_missions, success_rate
 
     prefix = Path(args.out)
     for suffix in (".md", ".csv", ".json"):
@@ -192,8 +195,6 @@ def run_missions_cmd(args) -> int:
         print(f"{row['distortion']:>16s}  " + "  ".join(f"{k} {row[k]['success']:.2f}" for k in kinds), flush=True)
     elapsed, cpu = time.time() - t0, time.process_time() - cpu0
     command = "semnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
-    from semnav.experiments.records import run_record
-
     meta = {"command": command, "run": run_record(), "method": args.method, "town": args.world or args.town,
             "town_seed": None if args.world else args.seed,
             "mission_seed": args.mission_seed, "trials": args.trials, "elapsed_s": round(elapsed, 1), "cpu_s": round(cpu, 1),

@@ -1,4 +1,5 @@
-"""The mission runner (with scripted methods) and the waypoint baseline; the judge is in tests/experiments."""
+"""The one mission runner (`semnav.experiments.runner`) over its fleets, with scripted
+methods; the registry of methods; `semnav mission`. The judge is tested in test_judge.py."""
 
 from __future__ import annotations
 
@@ -6,27 +7,19 @@ import numpy as np
 import pytest
 
 from semnav.cli import main
+from semnav.errors import ConfigError
+from semnav.experiments.methods import METHODS, ROBOTS, method_factory, method_names
+from semnav.experiments.runner import run_missions
 from semnav.maps.distortions import parse_distortions
 from semnav.maps.missions import sample_missions
-from semnav.maps.overhead import OverheadMap
-from semnav.nav.baseline import PurePursuitConfig, WaypointBaseline, smooth_path
+from semnav.nav.baseline import WaypointBaseline
 from semnav.nav.method import Method, Observation, Status
-from semnav.nav.mission import run_missions, success_rate
 from semnav.sensors.raycast import RayCaster
 from semnav.sensors.scan import ScanSpec
+from semnav.sim.batch import BatchSim
+from semnav.sim.car import CarConfig
 from semnav.sim.dynamics import RobotConfig
-from semnav.world.towns import make_town
-
-
-
-@pytest.fixture(scope="module")
-def world():
-    return make_town("suburban", 0)
-
-
-@pytest.fixture(scope="module")
-def omap(world):
-    return OverheadMap.from_world(world)
+from semnav.sim.fleet import Fleet
 
 
 @pytest.fixture(scope="module")
@@ -84,50 +77,11 @@ def test_runner_judges_scripted_methods(world, omap, missions):
     # said done at the start: still in the route's first region
     assert all(r.reason == "stopped_short" and r.duration == 0.0 and r.visited == 1 for r in lies)
 
-
-def test_baseline_succeeds_undistorted_and_degrades(world, omap, missions):
-    clean = run_missions(world, missions, WaypointBaseline, omap=omap, progress=False)
-    assert success_rate(clean) == 1.0, [r.detail or r.reason for r in clean]
-    for r in clean:
-        assert r.events[-1][1:] == ("status", "done")
-        assert np.linalg.norm(r.trajectory[-1, :2] - np.array(r.mission.goal)) < 1.0
-        assert r.final_segment == r.mission.route[-1] and r.visited == len(r.mission.route) and r.label_success
-    bent = run_missions(world, missions, WaypointBaseline, parse_distortions("rotation:45"), omap=omap, progress=False)
-    assert success_rate(bent) <= 0.5
-    assert all(r.given_plan.behaviours == r.mission.plan.behaviours for r in bent)
-    # the plan given on the rotated map carries rotated bearings
-    turned = [abs(np.angle(np.exp(1j * (a.bearing - b.bearing))))
-              for r in bent for a, b in zip(r.given_plan.steps, r.mission.plan.steps)]
-    assert max(turned) > np.deg2rad(20)
-
-
 def test_distortion_is_keyed_by_mission_not_batch_position(world, omap, missions):
     d = parse_distortions("translation:5")
     whole = run_missions(world, missions[:3], WaypointBaseline, d, omap=omap, progress=False)
     alone = run_missions(world, missions[2:3], WaypointBaseline, d, omap=omap, progress=False, mission_keys=[2])
     np.testing.assert_allclose(whole[2].trajectory, alone[0].trajectory)
-
-
-def test_baseline_without_path_fails_cleanly(omap, missions):
-    m = missions[0]
-    b = WaypointBaseline()
-    b.reset(omap, m.plan, m.start[2])
-    far = Observation(np.full(36, 15.0), np.zeros(2), 0.0, 0.0, np.array([5000.0, 5000.0, 0.0]))
-    assert b.act(far).shape == (2,)
-    with pytest.raises(ValueError, match="true pose"):
-        b.act(Observation(np.full(36, 15.0), np.zeros(2), 0.0, 0.0))
-    cfg = PurePursuitConfig()
-    assert cfg.min_lookahead_dist <= cfg.lookahead_dist <= cfg.max_lookahead_dist
-
-
-def test_smooth_path_keeps_ends_and_straight_lines():
-    line = np.column_stack([np.arange(20.0), 2 * np.arange(20.0)])
-    np.testing.assert_allclose(smooth_path(line, 5)[2:-2], line[2:-2])
-    zig = line + np.array([[0, 0.5], [0, -0.5]] * 10)
-    out = smooth_path(zig, 5)
-    np.testing.assert_allclose(out[[0, -1]], zig[[0, -1]])
-    assert np.abs(out[3:-3] - line[3:-3]).max() < np.abs(zig - line).max()
-
 
 def test_cli_mission_and_bad_input(tmp_path, capsys):
     fig = tmp_path / "fig.png"
@@ -146,3 +100,32 @@ def test_cli_mission_and_bad_input(tmp_path, capsys):
     mp.write_text('{"type": "FeatureCollection", "features": [{"type": "Feature", "geometry": null}]}')
     assert main(["plan", "--map", str(mp), "--start=0,0", "--goal=1,1", "--out", str(plan)]) == 2
     assert "feature 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("car", [None, CarConfig()])
+def test_the_2d_simulator_is_a_fleet_that_holds_finished_robots_still(world, car):
+    fleet = BatchSim([world], np.zeros(3, dtype=np.int64), car=car)
+    assert isinstance(fleet, Fleet)
+    poses = np.array([[-40.0, 0.5, 0.0], [-20.0, -1.0, 0.0], [0.0, 0.0, 1.5]])
+    frame = fleet.start(poses)
+    np.testing.assert_array_equal(frame.pose, poses)
+    moving = np.array([True, False, True])
+    for _ in range(20):
+        frame = fleet.advance(np.tile([1.0, 0.0], (3, 1)), moving)
+    np.testing.assert_array_equal(frame.pose[1], poses[1])  # held where its mission ended
+    assert np.all(frame.velocity[1] == 0.0)
+    assert np.linalg.norm(frame.pose[0, :2] - poses[0, :2]) > 0.5 and frame.scan.shape == (3, 36)
+
+
+def test_one_registry_names_each_method_for_each_robot():
+    assert set(method_names("disk")) == {"semantic", "baseline"}
+    assert set(method_names("car")) == {"semantic", "semantic-car", "baseline"}
+    for name, makers in METHODS.items():
+        assert set(makers) <= set(ROBOTS)
+        for robot in makers:
+            assert callable(method_factory(name, robot))
+    assert method_factory("baseline", "car") is WaypointBaseline
+    with pytest.raises(ConfigError, match="semantic-car"):
+        method_factory("semantic-car", "disk")  # the car's policies do not drive the disk
+    with pytest.raises(ConfigError, match="robot"):
+        method_factory("semantic", "boat")
