@@ -47,12 +47,7 @@ FOUNDATION = 0
 # Known violations, each an edge (importer module, imported module) with the issue that
 # removes it. Nothing else may run up the layers; an entry whose import is gone fails
 # `test_every_allowed_violation_still_exists`, so that the list only shrinks.
-ALLOWED: dict[tuple[str, str], str] = {
-    # Point cloud -> scan is the sensors' job (DESIGN.md section 2: "point cloud -> scan
-    # with a ground-relative height band"), but it sits in io/pc2scan.py, which another
-    # change is editing; it moves to semnav.sensors once that lands (issue 19, point 3).
-    ("semnav.sim3d.lidar", "semnav.io.pc2scan"): "issue 19, point 3: pc2scan moves to sensors",
-}
+ALLOWED: dict[tuple[str, str], str] = {}
 
 # Known loops between modules, each broken at one edge named here with the issue that
 # removes it; a new loop fails `test_no_import_cycles_between_modules`.

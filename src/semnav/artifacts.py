@@ -115,6 +115,21 @@ def library_versions() -> dict[str, str]:
     return out
 
 
+def shipped_models() -> dict:
+    """Which shipped models (`semnav/models/`) a run used: a short hash of each manifest,
+    and each policy's training iteration (the run records of `semnav.experiments.records`)."""
+    root = Path(__file__).parent / "models"
+    out = {}
+    for manifest in sorted(root.glob("**/manifest.json")):
+        text = manifest.read_bytes()
+        entry = {"manifest_sha256": hashlib.sha256(text).hexdigest()[:12]}
+        data = json.loads(text)
+        if "iteration" in data:
+            entry["iteration"] = data["iteration"]
+        out[str(manifest.parent.relative_to(root))] = entry
+    return out
+
+
 def array_hash(*arrays: np.ndarray) -> str:
     """sha256 over the bytes, shapes and dtypes of the arrays: a training-data fingerprint."""
     h = hashlib.sha256()

@@ -13,7 +13,7 @@ BENCHES: dict[str, str] = {
     "sim": "semnav.sim.bench:bench_sim",
     "classify": "semnav.perception.bench:bench_classify",
     "train": "semnav.policy.bench:bench_train",
-    "pc2scan": "semnav.io.bench:bench_pc2scan",
+    "pc2scan": "semnav.sensors.bench:bench_pc2scan",
     "lidar3d": "semnav.sim3d.bench:bench_lidar3d",
     "sim3d": "semnav.sim3d.bench:bench_sim3d",
     "safety": "semnav.nav.bench:bench_safety",

@@ -1,5 +1,6 @@
 """Small helpers shared by every command: argument types and the bounds on what they accept.
-Atomic output files live in the foundation module `semnav.artifacts`."""
+Atomic output files live in the foundation module `semnav.artifacts`; coordinate types, which
+check the world extent `semnav.world.model.MAX_EXTENT`, in `semnav.world.commands`."""
 
 from __future__ import annotations
 
@@ -33,7 +34,6 @@ fraction = _argument_type(float, lambda v: 0.0 <= v <= 1.0, "a number in [0, 1]"
 # Issue 17: upper bounds on counts and sizes, sized to the project machine (2 cores, 23 GB):
 # past them a run would take days or exhaust memory instead of failing in a second.
 MAX_SEED = 2 ** 63 - 1  # numpy seeds are unsigned; keep them to int64 for manifests and CSVs
-MAX_EXTENT = 10_000.0  # m: every coordinate a world, map or command takes lies within +-10 km
 
 
 def int_in(low: int, high: int, name: str = "bounded_int"):
@@ -51,13 +51,3 @@ def float_in(low: float, high: float, name: str = "bounded_float"):
 
 seed_int = int_in(0, MAX_SEED, "seed_int")
 
-
-def xy_pair(text: str) -> tuple[float, float]:
-    """argparse type for 'X,Y' in metres: finite, each within +-MAX_EXTENT."""
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y in metres, got {text!r}") from None
-    if not all(math.isfinite(v) and abs(v) <= MAX_EXTENT for v in (x, y)):
-        raise argparse.ArgumentTypeError(f"expected X,Y in metres, finite and within +-{MAX_EXTENT:g}, got {text!r}")
-    return x, y

@@ -13,7 +13,7 @@ from semnav.carla.control import ControlMapConfig, to_vehicle_control
 from semnav.carla.convert import (carla_lidar_to_scan, carla_location_to_enu, carla_to_ros_points, carla_yaw_to_enu,
                                   enu_yaw_to_carla, lidar_buffer_to_array)
 from semnav.errors import SemnavError
-from semnav.io.pc2scan import PointCloudToScanConfig
+from semnav.sensors.pc2scan import PointCloudToScanConfig
 from semnav.maps.plan import Plan, PlanStep
 from semnav.nav.method import Status
 from semnav.sensors.scan import ScanSpec

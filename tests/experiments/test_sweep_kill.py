@@ -63,3 +63,4 @@ def test_kill_leaves_no_worker_and_the_rerun_equals_an_uninterrupted_run(tmp_pat
     record = json.loads((whole / "table2.json").read_text())["run"]  # what the table was made with
     assert {"run", "navigator", "baseline", "missions"} <= set(record["configs"])
     assert "judge" in record["configs"]["run"] and "perception" in record["models"] and "numpy" in record["libraries"]
+    assert record["configs"]["reproduce"]["trials"] == 1 and record["configs"]["reproduce"]["workers"] == 2

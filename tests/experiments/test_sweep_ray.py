@@ -1,7 +1,10 @@
 """The Ray backend of the sweeps (issue 19, point 5): a tiny table run as Ray tasks on a
-local Ray is the process pool's table, byte for byte."""
+local Ray is the process pool's table, byte for byte (its run record aside, which says
+which backend ran it)."""
 
 from __future__ import annotations
+
+import json
 
 import pytest
 
@@ -45,8 +48,15 @@ def test_a_sweep_on_a_local_ray_writes_the_process_pools_table(tmp_path, monkeyp
     finally:
         ray.shutdown()
     assert len(submitted) == 6
-    for ext in ("md", "csv", "json"):
+    for ext in ("md", "csv"):
         assert (on_ray / f"{TABLE}.{ext}").read_bytes() == (pool / f"{TABLE}.{ext}").read_bytes(), ext
+    # The JSON too, but for its run record of how it ran (issue 19, point 6): backend and workers.
+    ray_json, pool_json = (json.loads((d / f"{TABLE}.json").read_text()) for d in (on_ray, pool))
+    ray_run, pool_run = (j["run"]["configs"].pop("reproduce") for j in (ray_json, pool_json))
+    assert (ray_run["backend"], ray_run["workers"], pool_run["backend"], pool_run["workers"]) == ("ray", None, "process", 2)
+    assert {k: v for k, v in ray_run.items() if k not in ("backend", "workers")} == {
+        k: v for k, v in pool_run.items() if k not in ("backend", "workers")}
+    assert ray_json == pool_json
     trials = sorted(p.name for p in (pool / "trials").glob("*.json"))
     assert len(trials) == 6 and trials == sorted(p.name for p in (on_ray / "trials").glob("*.json"))
     for name in trials:  # each trial's record too, not only the aggregate

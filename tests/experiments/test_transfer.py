@@ -17,6 +17,8 @@ from semnav.maps.distortions import TABLE1_CONDITIONS  # noqa: E402
 from semnav.experiments.transfer import (CAR_START_CLEARANCE, car_given, car_missions, condition_world,  # noqa: E402
                                          run_mission_3d, run_missions_3d, run_transfer)
 from semnav.nav.baseline import WaypointBaseline  # noqa: E402
+from semnav.experiments.methods import CAR_SETTLE_OPEN  # noqa: E402
+from semnav.sim.car import CarConfig  # noqa: E402
 from semnav.world.scenarios import make_scenario  # noqa: E402
 
 # The baseline does not read the scan: a coarse LiDAR keeps these runs short.
@@ -134,6 +136,12 @@ def test_run_transfer_writes_tables(tmp_path):
         assert len(list(csv.reader(f))) == 4
     data = json.loads((tmp_path / "transfer_table3.json").read_text())
     assert data["trials"] == 1 and data["rows"][0]["cells"]["giveup/short"]["n"] == 1
+    run = data["run"]  # the record: the car's navigator as built, the car's missions, the 3D simulator
+    assert run["robot"] == "car" and run["configs"]["navigator"]["settle"]["duration_open"] == CAR_SETTLE_OPEN
+    assert run["configs"]["navigator"]["safety"]["car"]["wheelbase"] == CarConfig().wheelbase
+    assert run["configs"]["missions"]["start_clearance"] == CAR_START_CLEARANCE
+    assert data["config"] == json.loads(json.dumps(COARSE.to_dict()))  # the Sim3DConfig: scene, car, lidar, ...
+    assert "policy_car/bridge" in run["models"] and "numpy" in run["libraries"]
     assert len(list((tmp_path / "trials").glob("*.json"))) == 6  # resumable: one file per trial
 
 

@@ -18,7 +18,7 @@ from semnav.cli import main  # noqa: E402
 from semnav.errors import SemnavError  # noqa: E402
 from semnav.io.laserscan import LaserScanGeometry, TurnAssembler, laserscan_to_ranges  # noqa: E402
 from semnav.io.mount import Mount, mount_from_tree  # noqa: E402
-from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_raw_scan  # noqa: E402
+from semnav.sensors.pc2scan import PointCloudToScanConfig, pointcloud_to_raw_scan  # noqa: E402
 from semnav.io.rosbag import BagIngestConfig, make_typestore, read_bag  # noqa: E402
 from semnav.sensors.scan import ScanSpec  # noqa: E402
 

@@ -11,7 +11,7 @@ from semnav.cli import main
 from semnav.artifacts import load_npz
 from semnav.errors import SemnavError
 from semnav.io.kitti import NOMINAL_TR, read_kitti_sequence, read_labels, read_poses, read_velodyne
-from semnav.io.pc2scan import PointCloudToScanConfig
+from semnav.sensors.pc2scan import PointCloudToScanConfig
 from semnav.sensors.scan import ScanSpec
 
 SPEC = ScanSpec()

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from semnav.errors import ConfigError
-from semnav.io.pc2scan import (PointCloudToScanConfig, pointcloud_to_ranges, pointclouds_to_ranges,
+from semnav.sensors.pc2scan import (PointCloudToScanConfig, pointcloud_to_ranges, pointclouds_to_ranges,
                                reference_pointcloud_to_ranges)
 from semnav.sensors.cloud import GroundConfig, ground_elevation, height_above_ground, reference_ground_elevation
 from semnav.sensors.scan import ScanSpec

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from semnav.errors import ConfigError
-from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
+from semnav.sensors.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
 from semnav.sensors.cloud import height_above_ground
 from semnav.sensors.raycast import RayCaster
 from semnav.sensors.scan import ScanSpec

@@ -28,3 +28,33 @@ def test_numpy_integer_seeds_are_seeds():
 def test_clutter_count_is_bounded(count):
     with pytest.raises(ConfigError, match="clutter count"):
         with_static_clutter(make_scenario("bridge", 0), count, 0)
+
+
+@pytest.mark.parametrize("text, fits", [("1,2", True), ("-10000,10000", True), ("10000.5,0", False),
+                                        ("0,nan", False), ("inf,0", False), ("1,2,3", False), ("east,1", False)])
+def test_a_point_argument_is_two_finite_metres_within_the_world_extent(text, fits):
+    """`--start X,Y` (semnav plan): bounded by the world extent that world files are also held to."""
+    import argparse
+
+    from semnav.world.commands import xy_pair
+    from semnav.world.model import MAX_EXTENT
+
+    assert MAX_EXTENT == 10_000.0
+    if fits:
+        assert xy_pair(text) == tuple(float(v) for v in text.split(","))
+    else:
+        with pytest.raises(argparse.ArgumentTypeError, match="expected X,Y in metres"):
+            xy_pair(text)
+
+
+@pytest.mark.parametrize("text, fits", [("1,2,90", True), ("1,2", False), ("10001,0,0", False), ("0,0,nan", False)])
+def test_a_pose_argument_bounds_the_position_and_needs_a_finite_yaw(text, fits):
+    import argparse
+
+    from semnav.world.commands import pose_triple
+
+    if fits:
+        assert pose_triple(text) == (1.0, 2.0, 90.0)
+    else:
+        with pytest.raises(argparse.ArgumentTypeError, match="expected X,Y,YAW_DEG"):
+            pose_triple(text)

@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from semnav.errors import SemnavError
-from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
+from semnav.sensors.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
 from semnav.sensors.scan import ScanSpec
 from semnav.sim3d.lidar import LidarConfig, cloud_to_scan
 

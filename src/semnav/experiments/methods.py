@@ -12,18 +12,25 @@ car). The registry sits above the methods it names, so that no method imports it
 - `semantic-car`: the car only; the navigator on the car's own policies (fine-tuned for
   the car in the 2D simulator, `semnav/models/policy_car/`).
 - `baseline`: waypoints + pure pursuit on the true pose (Nav2's regulated pure pursuit).
+
+`method_configs(robot)` holds the configs the methods are built with on that robot (the
+car's makers build from it; tests check every maker's method against it), which every
+table and mission output records (`semnav.experiments.records.run_record`).
 """
 
 from __future__ import annotations
 
 import importlib
 from functools import lru_cache
-from typing import Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 from semnav.errors import ConfigError
 from semnav.nav.method import Method
 from semnav.nav.safety import SafetyConfig
 from semnav.sim.car import CarConfig
+
+if TYPE_CHECKING:
+    from semnav.nav.navigator import NavigatorConfig
 
 ROBOTS = ("disk", "car")
 METHODS: dict[str, dict[str, str]] = {
@@ -59,7 +66,7 @@ def _check_robot(robot: str) -> None:
 def semantic_models(agent: str = "disk"):
     """(classifier, policies, fingerprint) with the policies trained for `agent` ("disk"
     or "car"), loaded once per process, and which model files they were."""
-    from semnav.experiments.records import shipped_models
+    from semnav.artifacts import shipped_models
     from semnav.nav.navigator import default_models
     from semnav.policy.inference import TransitionPolicy
 
@@ -68,6 +75,32 @@ def semantic_models(agent: str = "disk"):
     if agent == "car":
         policies = {lm: TransitionPolicy.load_default(lm, agent="car") for lm in policies}
     return classifier, policies, fingerprint
+
+
+def navigator_config(robot: str = "disk") -> NavigatorConfig:
+    """The config the semantic navigator is built with on `robot`: on the disk the
+    navigator's defaults (`nav.navigator.default_navigator`), on the car the car's
+    safety filter and settle (both of the car's entries, `semantic` and `semantic-car`)."""
+    from semnav.nav.cursor import SettleConfig
+    from semnav.nav.navigator import NavigatorConfig
+
+    _check_robot(robot)
+    if robot == "disk":
+        return NavigatorConfig()
+    # The car is faster than the disk and brakes through its controller, so the disk's 4 s
+    # of settling carried it past short final roads into the next junction; chosen on the
+    # validation missions (urban, mission seed 1: 8/10 short against 5/10 at 4 s).
+    return NavigatorConfig(safety=car_safety(CarConfig()), settle=SettleConfig(duration_open=CAR_SETTLE_OPEN))
+
+
+def method_configs(robot: str = "disk") -> dict[str, Any]:
+    """The config dataclasses the methods of METHODS are built with on `robot`: the semantic
+    navigator's (`navigator`) and the baseline's (`baseline`: pure pursuit, `costmap`: its
+    planner's costmap, both WaypointBaseline's defaults)."""
+    from semnav.maps.costmap import CostmapConfig
+    from semnav.nav.baseline import PurePursuitConfig
+
+    return {"navigator": navigator_config(robot), "baseline": PurePursuitConfig(), "costmap": CostmapConfig()}
 
 
 def car_safety(car: CarConfig) -> SafetyConfig:
@@ -89,12 +122,7 @@ def semantic_navigator_on_car_policies() -> Method:
 
 
 def _car_navigator(policies: str) -> Method:
-    from semnav.nav.cursor import SettleConfig
-    from semnav.nav.navigator import NavigatorConfig, SemanticNavigator
+    from semnav.nav.navigator import SemanticNavigator
 
     classifier, trained, _ = semantic_models(policies)
-    # The car is faster than the disk and brakes through its controller, so the disk's 4 s
-    # of settling carried it past short final roads into the next junction; chosen on the
-    # validation missions (urban, mission seed 1: 8/10 short against 5/10 at 4 s).
-    cfg = NavigatorConfig(safety=car_safety(CarConfig()), settle=SettleConfig(duration_open=CAR_SETTLE_OPEN))
-    return SemanticNavigator(classifier, trained, cfg)
+    return SemanticNavigator(classifier, trained, navigator_config("car"))

@@ -3,27 +3,13 @@ many seeded missions and distortions, e.g. the baseline's Table I)."""
 
 from __future__ import annotations
 
-import argparse
-import math
-
 from semnav.artifacts import check_writable
-from semnav.cliutil import MAX_EXTENT, int_in, seed_int
+from semnav.cliutil import int_in, seed_int
+from semnav.world.commands import pose_triple
 
 MAX_MISSIONS = 1000  # missions a command samples: a cell of 1,000 takes about 5 minutes here
 mission_count = int_in(1, MAX_MISSIONS, "mission_count")
 mission_index = int_in(0, MAX_MISSIONS - 1, "mission_index")
-
-
-def pose_triple(text: str) -> tuple[float, float, float]:
-    """argparse type for 'X,Y,YAW_DEG': finite, the position within +-MAX_EXTENT metres."""
-    try:
-        x, y, yaw = (float(v) for v in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected X,Y,YAW_DEG, got {text!r}") from None
-    if not all(math.isfinite(v) for v in (x, y, yaw)) or max(abs(x), abs(y)) > MAX_EXTENT:
-        raise argparse.ArgumentTypeError(f"expected X,Y,YAW_DEG, finite and the position within "
-                                         f"+-{MAX_EXTENT:g} m, got {text!r}")
-    return x, y, yaw
 
 
 def register(sub) -> None:
@@ -52,7 +38,9 @@ def register(sub) -> None:
     p.add_argument("--plan", metavar="FILE.yaml", help="run this plan (from `semnav plan`) instead of a sampled one")
     p.add_argument("--start", type=pose_triple, metavar="X,Y,YAW_DEG", help="start pose for --plan")
     p.add_argument("--out", metavar="FILE.png", help="figure to write")
-    p.add_argument("--json", metavar="FILE.json", help="write the results (trajectory, behaviours, events)")
+    p.add_argument("--json", metavar="FILE.json",
+                   help="write the results (trajectory, behaviours, events) and the run record (configs, model "
+                        "hashes, library versions)")
     p.set_defaults(func=run_mission_cmd)
 
     q = sub.add_parser("missions", help="success rate of a method over many seeded missions and distortions",
@@ -84,6 +72,14 @@ def _world(args):
     from semnav.world.towns import make_town
 
     return make_town(args.town, args.seed)
+
+
+def _command_line() -> str:
+    """The command as typed, for the outputs' records."""
+    import shlex
+    import sys
+
+    return "semnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
 def _mission_from_plan(args, world, omap):
@@ -145,8 +141,12 @@ def run_mission_cmd(args) -> int:
         save_mission_figure(world, results, args.out)
         print(f"wrote {args.out}")
     if args.json:
-        data = [dict(r.summary(), trajectory=r.trajectory.round(3).tolist(), behaviours=r.behaviours.tolist(),
-                     events=r.events, plan=mission.plan.to_dict(), given_plan=r.given_plan.to_dict()) for r in results]
+        from semnav.experiments.records import run_record
+
+        data = {"command": _command_line(), "run": run_record(),
+                "results": [dict(r.summary(), trajectory=r.trajectory.round(3).tolist(),
+                                 behaviours=r.behaviours.tolist(), events=r.events, plan=mission.plan.to_dict(),
+                                 given_plan=r.given_plan.to_dict()) for r in results]}
         with atomic_path(args.json) as tmp:
             tmp.write_text(json.dumps(data))
         print(f"wrote {args.json}")
@@ -156,7 +156,6 @@ def run_mission_cmd(args) -> int:
 def run_missions_cmd(args) -> int:
     import json
     import platform
-    import shlex
     import sys
     import time
     from pathlib import Path
@@ -194,7 +193,7 @@ def run_missions_cmd(args) -> int:
         rows.append(row)
         print(f"{row['distortion']:>16s}  " + "  ".join(f"{k} {row[k]['success']:.2f}" for k in kinds), flush=True)
     elapsed, cpu = time.time() - t0, time.process_time() - cpu0
-    command = "semnav " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    command = _command_line()
     meta = {"command": command, "run": run_record(), "method": args.method, "town": args.world or args.town,
             "town_seed": None if args.world else args.seed,
             "mission_seed": args.mission_seed, "trials": args.trials, "elapsed_s": round(elapsed, 1), "cpu_s": round(cpu, 1),

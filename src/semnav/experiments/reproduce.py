@@ -211,6 +211,6 @@ def reproduce_table(table: str, cfg: ReproduceConfig, out: Path, progress: bool 
     from semnav.experiments.records import run_record
 
     write_table(table, rows, out, {"trials": cfg.trials, "seed": seed, "methods": list(cfg.methods),
-                                   "run": run_record()})
+                                   "run": run_record("disk", reproduce=cfg)})
     return rows
 

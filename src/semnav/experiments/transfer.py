@@ -227,7 +227,8 @@ def run_transfer(methods: Sequence[str] | Mapping[str, Callable[[], Method]] = (
                     row["cells"][f"{m}/{plan}"] = cell
             rows.append(row)
         write_transfer_table(table, rows, out, {"trials": trials, "seed": seed, "methods": list(factories),
-                                                "models": distinct, "config": cfg.to_dict(), "run": run_record()})
+                                                "models": distinct, "config": cfg.to_dict(),
+                                                "run": run_record("car", missions=CAR_MISSIONS)})
         tables_out[table] = rows
     return tables_out
 

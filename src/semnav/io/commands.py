@@ -174,7 +174,7 @@ def run_ingest_rosbag(args) -> int:
 
 def run_ingest_kitti(args) -> int:
     from semnav.io.kitti import read_kitti_sequence
-    from semnav.io.pc2scan import PointCloudToScanConfig
+    from semnav.sensors.pc2scan import PointCloudToScanConfig
     from semnav.sensors.scan import ScanSpec
 
     check_writable(args.out)

@@ -24,7 +24,7 @@ import numpy as np
 from tqdm import tqdm
 
 from semnav.errors import SemnavError
-from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_ranges
+from semnav.sensors.pc2scan import PointCloudToScanConfig, pointcloud_to_ranges
 from semnav.sensors.scan import ScanSpec
 
 # Velodyne -> camera 0 axes (cam x = -velo y, cam y = -velo z, cam z = velo x): KITTI's

@@ -48,7 +48,7 @@ import numpy as np
 from semnav.errors import ConfigError, SemnavError
 from semnav.io.laserscan import LaserScanGeometry, laserscan_to_scan
 from semnav.io.mount import IDENTITY_MOUNT, Mount, rotation_matrix  # noqa: F401 (rotation_matrix: re-exported)
-from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_raw_scan
+from semnav.sensors.pc2scan import PointCloudToScanConfig, pointcloud_to_raw_scan
 from semnav.io.replay import NOISE_WARN_SHARE
 from semnav.io.rosbag import (MIN_STEP_SHARE, interpolate_odometry, livox_points, odometry_state,
                               pointcloud2_points, stamp_seconds)

@@ -6,7 +6,7 @@ sensor_msgs/PointCloud2 (fields, offsets, point_step, row_step and endianness ho
 or the Livox driver's livox_ros_driver2/msg/CustomMsg (and the older livox_ros_driver's,
 same layout), whose definition is registered from its message text below and whose points
 are read straight from the serialised bytes (`livox_raw_points`). Point clouds go through
-`semnav.io.pc2scan`. nav_msgs/Odometry gives x, y, yaw and the world-frame
+`semnav.sensors.pc2scan`. nav_msgs/Odometry gives x, y, yaw and the world-frame
 velocity (its twist is in the child, body, frame and is rotated by the yaw).
 
 Time of a message: its header stamp, or the bag's receive time where the stamp is zero or
@@ -42,7 +42,7 @@ from semnav.errors import SemnavError
 from semnav.io.laserscan import FRAGMENT_WINDOW, LaserScanGeometry, TurnAssembler
 from semnav.io.mount import (BASE_FRAMES, IDENTITY_MOUNT, TF_MESSAGE, TF_STATIC, Mount, mount_from_tree,
                              static_transforms)
-from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_raw_scan
+from semnav.sensors.pc2scan import PointCloudToScanConfig, pointcloud_to_raw_scan
 from semnav.sensors.scan import ScanSpec
 
 LASERSCAN = "sensor_msgs/msg/LaserScan"

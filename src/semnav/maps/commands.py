@@ -4,7 +4,9 @@ a map and write the plan a robot is given)."""
 from __future__ import annotations
 
 from semnav.artifacts import atomic_path, check_writable
-from semnav.cliutil import MAX_EXTENT, seed_int, xy_pair
+from semnav.cliutil import seed_int
+from semnav.world.commands import xy_pair
+from semnav.world.model import MAX_EXTENT
 
 
 def register(sub) -> None:

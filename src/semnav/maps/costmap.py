@@ -15,7 +15,6 @@ Dijkstra over the same graph that it is tested against.
 
 from __future__ import annotations
 
-import heapq
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +23,7 @@ from numba import njit
 from PIL import Image, ImageDraw
 from scipy import ndimage
 
+from semnav.maps.graph import dijkstra
 from semnav.maps.overhead import OverheadMap
 from semnav.world.model import REGION_KINDS, REGION_PRIORITY
 
@@ -241,28 +241,19 @@ def path_cost(cost: np.ndarray, cells: np.ndarray) -> float:
 
 
 def reference_astar(cost: np.ndarray, start: tuple[int, int], goal: tuple[int, int]) -> float:
-    """Plain Dijkstra (heapq) over the same graph: the cheapest path's cost, inf if none."""
+    """Plain Dijkstra (heapq, `semnav.maps.graph`) over the same graph: the cheapest path's
+    cost, inf if none."""
     h, w = cost.shape
-    dist = {start: 0.0}
-    heap = [(0.0, start)]
-    done = set()
-    while heap:
-        d, cur = heapq.heappop(heap)
-        if cur in done:
-            continue
-        done.add(cur)
-        if cur == goal:
-            return d
+
+    def edges(cur: tuple[int, int]):
         r, c = cur
         for dr in (-1, 0, 1):
             for dc in (-1, 0, 1):
                 rr, cc = r + dr, c + dc
                 if (dr or dc) and 0 <= rr < h and 0 <= cc < w and np.isfinite(cost[rr, cc]):
-                    nd = d + np.hypot(dr, dc) * 0.5 * (cost[r, c] + cost[rr, cc])
-                    if nd < dist.get((rr, cc), np.inf):
-                        dist[(rr, cc)] = nd
-                        heapq.heappush(heap, (nd, (rr, cc)))
-    return float("inf")
+                    yield (rr, cc), np.hypot(dr, dc) * 0.5 * (cost[r, c] + cost[rr, cc])
+
+    return float(dijkstra(start, goal, edges)[0])
 
 
 def planning_window(omap: OverheadMap, route: list[int] | None, points: np.ndarray,

@@ -46,7 +46,7 @@ from shapely.ops import polylabel
 
 from semnav.artifacts import atomic_path
 from semnav.errors import WorldFileError
-from semnav.world.model import REGION_KINDS, REGION_PRIORITY, World, is_directional
+from semnav.world.model import MAX_EXTENT, REGION_KINDS, REGION_PRIORITY, World, is_directional
 
 FORMAT = "semnav-map/1"
 MIN_SEGMENT_AREA = 6.0  # m^2, slivers smaller than this (road beside a deck's overhang) are dropped
@@ -300,7 +300,6 @@ def map_from_geojson(data: dict, name: str = "map") -> OverheadMap:
     line naming it."""
     if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
         raise WorldFileError("map file is not a GeoJSON FeatureCollection")
-    from semnav.cliutil import MAX_EXTENT
     from semnav.world.geojson import MAX_FEATURES, check_coordinates
 
     raw_segments, obstacles, water = [], [], []

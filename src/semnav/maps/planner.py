@@ -14,7 +14,6 @@ each leg between gates is A* over the map's cost grid (`semnav.maps.costmap`).
 
 from __future__ import annotations
 
-import heapq
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,6 +21,7 @@ import numpy as np
 from semnav.errors import ConfigError
 from semnav.maps.costmap import CostmapConfig, reference_path
 from semnav.maps.gates import gates
+from semnav.maps.graph import dijkstra
 from semnav.maps.overhead import OverheadMap
 from semnav.maps.plan import Plan, PlanError
 from semnav.vocabulary import TRANSITIONS
@@ -46,25 +46,14 @@ def find_route(omap: OverheadMap, start: int, goal: int, avoid: frozenset[int] =
     """Cheapest segment route from `start` to `goal`, never entering `avoid`; PlanError
     when there is none."""
     pts = [s.label_point for s in omap.segments]
-    dist = {start: 0.0}
-    prev: dict[int, int] = {}
-    heap = [(0.0, start)]
-    done: set[int] = set()
-    while heap:
-        d, cur = heapq.heappop(heap)
-        if cur in done:
-            continue
-        done.add(cur)
-        if cur == goal:
-            break
+
+    def edges(cur: int):
         for nb in omap.adjacency[cur]:
-            if nb in done or nb in avoid or not _step_allowed(omap, cur, nb):
-                continue
-            nd = d + float(np.linalg.norm(pts[nb] - pts[cur]))
-            if nd < dist.get(nb, np.inf):
-                dist[nb], prev[nb] = nd, cur
-                heapq.heappush(heap, (nd, nb))
-    if goal not in done:
+            if nb not in avoid and _step_allowed(omap, cur, nb):
+                yield nb, float(np.linalg.norm(pts[nb] - pts[cur]))
+
+    cost, prev = dijkstra(start, goal, edges)
+    if cost == np.inf:
         raise PlanError(f"no route on map {omap.name} from segment {start} to segment {goal}")
     route = [goal]
     while route[-1] != start:

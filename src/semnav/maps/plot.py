@@ -12,7 +12,7 @@ from shapely.plotting import plot_polygon  # noqa: E402
 
 from semnav.artifacts import atomic_path  # noqa: E402
 from semnav.maps.overhead import OverheadMap  # noqa: E402
-from semnav.world.plot import BEHAVIOUR_COLOURS, _KIND_COLOUR, behaviour_legend  # noqa: E402
+from semnav.world.plot import BEHAVIOUR_COLOURS, _KIND_COLOUR, behaviour_legend, draw_obstacle  # noqa: E402
 
 
 def draw_map(ax, omap: OverheadMap, centroids: bool = True, alpha: float = 1.0) -> None:
@@ -24,13 +24,7 @@ def draw_map(ax, omap: OverheadMap, centroids: bool = True, alpha: float = 1.0) 
     for w in omap.water:
         plot_polygon(w, ax=ax, add_points=False, facecolor="#4a90d9", edgecolor="none", alpha=0.85 * alpha)
     for o in omap.obstacles:
-        for g in getattr(o.geometry, "geoms", [o.geometry]):
-            if g.geom_type == "Polygon":
-                x, y = g.exterior.xy
-                ax.fill(x, y, color="#444444", alpha=alpha, lw=0.5)
-            else:
-                x, y = g.xy
-                ax.plot(x, y, color="#222222", lw=0.8, alpha=alpha)
+        draw_obstacle(ax, o.geometry, alpha=alpha)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m, east)")
     ax.set_ylabel("y (m, north)")

@@ -19,7 +19,7 @@ numpy Moller-Trumbore reference the fast path is tested against (small scenes on
 The scan: points are kept in a height band (by default 0.3-2.5 m) above the ground
 estimated under each point (`semnav.sensors.cloud`, issue 15), so the ground, water and
 roofs are dropped while fences, railings, clutter, walls and people are kept, on slopes,
-swells and bumps as on flat ground; then binned by `semnav.io.pc2scan.pointcloud_to_ranges`,
+swells and bumps as on flat ground; then binned by `semnav.sensors.pc2scan.pointcloud_to_ranges`,
 i.e. with pointcloud_to_laserscan semantics, each beam reading the nearest return within
 `beam_width` (2 deg) of its direction, as the 2D simulator's single-ray beams do
 (`LidarConfig.beam_stride`). `ground_relative=False` gives the band of issue 8 instead:
@@ -39,7 +39,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from semnav.errors import ConfigError, SemnavError
-from semnav.io.pc2scan import PointCloudToScanConfig, pointcloud_to_ranges, pointclouds_to_ranges
+from semnav.sensors.pc2scan import PointCloudToScanConfig, pointcloud_to_ranges, pointclouds_to_ranges
 from semnav.sensors.cloud import GroundConfig
 from semnav.sensors.scan import ScanSpec
 from semnav.sim3d.scene import FACE_KIND_ID, Scene3D

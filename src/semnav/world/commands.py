@@ -1,10 +1,38 @@
-"""`semnav world`: generate, save and draw worlds."""
+"""`semnav world`: generate, save and draw worlds; the argument types for world coordinates
+(`xy_pair`, `pose_triple`), which every command taking a point or a pose uses."""
 
 from __future__ import annotations
+
+import argparse
+import math
 
 from semnav.artifacts import atomic_path, check_writable
 from semnav.cliutil import int_in, seed_int
 from semnav.world.clutter import MAX_CLUTTER
+from semnav.world.model import MAX_EXTENT
+
+
+def _coordinates(text: str, n: int, expected: str, bounded: str) -> tuple[float, ...]:
+    """`n` comma-separated finite numbers whose first two (x, y, m) lie within +-MAX_EXTENT."""
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        values = ()
+    if len(values) != n:
+        raise argparse.ArgumentTypeError(f"expected {expected}, got {text!r}")
+    if not all(math.isfinite(v) for v in values) or max(abs(values[0]), abs(values[1])) > MAX_EXTENT:
+        raise argparse.ArgumentTypeError(f"expected {expected}, {bounded}, got {text!r}")
+    return values
+
+
+def xy_pair(text: str) -> tuple[float, float]:
+    """argparse type for 'X,Y' in metres: finite, each within +-MAX_EXTENT."""
+    return _coordinates(text, 2, "X,Y in metres", f"finite and within +-{MAX_EXTENT:g}")
+
+
+def pose_triple(text: str) -> tuple[float, float, float]:
+    """argparse type for 'X,Y,YAW_DEG': finite, the position within +-MAX_EXTENT metres."""
+    return _coordinates(text, 3, "X,Y,YAW_DEG", f"finite and the position within +-{MAX_EXTENT:g} m")
 
 
 def register(sub) -> None:

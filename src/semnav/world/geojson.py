@@ -12,7 +12,7 @@
 | landmark   | Point               | id; kind: bridge, building, intersection           |
 
 Coordinates are metres in the world frame (x east, y north), not longitude/latitude, finite and
-within +-10 km of the origin (`cliutil.MAX_EXTENT`); a world file is also refused when its regions
+within +-10 km of the origin (`world.model.MAX_EXTENT`); a world file is also refused when its regions
 cannot be overlaid (`world.validate.geometry_problems`).
 A person can draw a world in any GeoJSON editor; a broken file is reported in one line
 naming the feature at fault.
@@ -29,10 +29,9 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon, mapping, shape
 
 from semnav.artifacts import atomic_path
-from semnav.cliutil import MAX_EXTENT
 from semnav.errors import WorldFileError
-from semnav.world.model import (HAZARD_KINDS, OBSTACLE_KINDS, REGION_KINDS, Field, Hazard, Landmark, Obstacle,
-                                Region, World, is_directional)
+from semnav.world.model import (HAZARD_KINDS, MAX_EXTENT, OBSTACLE_KINDS, REGION_KINDS, Field, Hazard, Landmark,
+                                Obstacle, Region, World, is_directional)
 from semnav.world.validate import geometry_problems
 
 FORMAT = "semnav-world/1"
@@ -133,11 +132,7 @@ def check_coordinates(where: str, geom) -> None:
 
 
 def world_from_geojson(data: dict, source: str = "<geojson>") -> World:
-    if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
-        raise WorldFileError(f"{source}: expected a GeoJSON FeatureCollection")
-    meta = data.get("properties") or {}
-    if not isinstance(meta, dict):
-        raise WorldFileError(f"{source}: the collection's 'properties' must be an object")
+    meta = _geojson_object(data, "FeatureCollection", source, "the collection's ")
     features = data.get("features")
     if not isinstance(features, list):
         raise WorldFileError(f"{source}: 'features' must be a list")
@@ -147,11 +142,7 @@ def world_from_geojson(data: dict, source: str = "<geojson>") -> World:
     field_building = []
     for i, feat in enumerate(features):
         where = f"{source}: feature {i}"
-        if not isinstance(feat, dict) or feat.get("type") != "Feature":
-            raise WorldFileError(f"{where}: expected a GeoJSON Feature object, got {_describe(feat)}")
-        props = feat.get("properties") or {}
-        if not isinstance(props, dict):
-            raise WorldFileError(f"{where}: 'properties' must be an object, got {_describe(props)}")
+        props = _geojson_object(feat, "Feature", where)
         layer = props.get("layer")
         if layer not in LAYERS:
             raise WorldFileError(f"{where}: unknown layer {layer!r}; expected one of {', '.join(LAYERS)}")
@@ -241,6 +232,16 @@ def _xy(where: str, name: str, value) -> tuple[float, float]:
         raise WorldFileError(f"{where}: '{name}' must be [x, y] in metres, finite and within +-{MAX_EXTENT:g}, "
                              f"got {_describe(value)}")
     return float(value[0]), float(value[1])
+
+
+def _geojson_object(value, kind: str, where: str, whose: str = "") -> dict:
+    """`value` checked to be a GeoJSON object of type `kind`; its properties ({} if none)."""
+    if not isinstance(value, dict) or value.get("type") != kind:
+        raise WorldFileError(f"{where}: expected a GeoJSON {kind} object, got {_describe(value)}")
+    props = value.get("properties") or {}
+    if not isinstance(props, dict):
+        raise WorldFileError(f"{where}: {whose}'properties' must be an object, got {_describe(props)}")
+    return props
 
 
 def _describe(value) -> str:

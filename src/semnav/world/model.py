@@ -23,6 +23,10 @@ import shapely
 from shapely.geometry import LineString, MultiPolygon, Polygon
 from shapely.geometry.base import BaseGeometry
 
+# Issue 17: every coordinate a world, map, plan or command takes lies within +-10 km of the
+# origin (world coordinates are metres: a file in degrees or millimetres is refused, not run).
+MAX_EXTENT = 10_000.0  # m
+
 OBSTACLE_KINDS = ("building", "railing", "fence", "clutter")
 HAZARD_KINDS = ("water",)
 

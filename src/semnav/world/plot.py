@@ -50,16 +50,22 @@ def draw_world(ax, world: World, regions: bool = True, alpha: float = 1.0) -> No
     for h in world.hazards:
         _polygon_patch(ax, h.geometry, "#4a90d9", 0.85 * alpha)
     for o in world.obstacles:
-        geom = o.geometry
-        if geom.geom_type == "Polygon":
-            x, y = geom.exterior.xy
-            ax.fill(x, y, color="#444444" if o.kind != "clutter" else "#b2182b", alpha=alpha, lw=0.5)
-        else:
-            x, y = geom.xy
-            ax.plot(x, y, color="#222222", lw=0.8, alpha=alpha)
+        draw_obstacle(ax, o.geometry, "#444444" if o.kind != "clutter" else "#b2182b", alpha)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m, east)")
     ax.set_ylabel("y (m, north)")
+
+
+def draw_obstacle(ax, geom, fill: str = "#444444", alpha: float = 1.0) -> None:
+    """An obstacle: a polygon filled (buildings, clutter), a line drawn (railings, fences);
+    each part of a multi-part geometry alike."""
+    for g in getattr(geom, "geoms", [geom]):
+        if g.geom_type == "Polygon":
+            x, y = g.exterior.xy
+            ax.fill(x, y, color=fill, alpha=alpha, lw=0.5)
+        else:
+            x, y = g.xy
+            ax.plot(x, y, color="#222222", lw=0.8, alpha=alpha)
 
 
 def behaviour_legend(ax) -> None:

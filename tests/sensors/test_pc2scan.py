@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from semnav.errors import ConfigError
-from semnav.io.bench import bench_pc2scan
-from semnav.io.pc2scan import (PointCloudToScanConfig, pointcloud_to_ranges, pointcloud_to_scan,
+from semnav.sensors.bench import bench_pc2scan
+from semnav.sensors.pc2scan import (PointCloudToScanConfig, pointcloud_to_ranges, pointcloud_to_scan,
                                reference_pointcloud_to_ranges)
 from semnav.sensors.scan import ScanSpec
 
