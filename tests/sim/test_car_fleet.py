@@ -64,3 +64,31 @@ def test_box_extent_and_outline_are_the_footprint():
     # No gap along the edge wider than the spacing.
     for side in (pts[np.isclose(pts[:, 1], 0.85), 0], pts[np.isclose(pts[:, 0], 1.9), 1]):
         assert np.diff(np.sort(side)).max() <= 0.2 + 1e-9
+
+
+def test_the_controllers_speed_limit_holds_the_car_at_it():
+    """Full ahead for 8 s: with `speed_limit` 2.0 the car (top speed 2.5) settles at 2.0 m/s
+    and never passes it, the fleet as the reference controller; without, it reaches 2.5."""
+    import pytest
+
+    from semnav.errors import ConfigError
+    from semnav.sim.car import ControllerConfig
+
+    limited = ControllerConfig(speed_limit=2.0)
+    fleet, free = CarFleet(1, controller=limited), CarFleet(1)
+    ref, car = TrackingController(cfg=limited), CarState(0.0, 0.0, 0.3)
+    for f in (fleet, free):
+        f.place(np.array([0]), np.zeros((1, 2)), np.array([0.3]), 0.0)
+    ahead = 2.0 * np.array([[math.cos(0.3), math.sin(0.3)]])
+    speeds = []
+    for _ in range(80):
+        fleet.step(ahead)
+        free.step(ahead)
+        steer, a = ref.command(ahead[0], car)
+        car = step_bicycle(car, steer, a, CarConfig())
+        speeds.append(fleet.speed[0])
+        assert fleet.speed[0] == pytest.approx(car.speed, abs=1e-9)
+    assert max(speeds) <= 2.0 + 1e-9 and speeds[-1] > 1.98
+    assert free.speed[0] > 2.45
+    with pytest.raises(ConfigError):
+        ControllerConfig(speed_limit=0.0)

@@ -121,6 +121,16 @@ class ControllerConfig:
     reverse_below: float = -0.5  # cos(heading error) below which the car backs up (error > 120 deg)
     forward_above: float = 0.0  # cos(heading error) above which a reversing car drives forward again
     reverse_speed: float = 0.5  # m/s, least backing-up speed of a K-turn
+    speed_limit: float | None = None  # m/s the desired velocity is held to (None: the car's top speed): the
+    #                                   speed clip of the double integrator the controller emulates
+
+    def __post_init__(self) -> None:
+        if self.speed_limit is not None and not self.speed_limit > 0:
+            raise ConfigError(f"ControllerConfig.speed_limit must be None or > 0 m/s, got {self.speed_limit}")
+
+    def desired_speed_max(self, car: "CarConfig") -> float:
+        """The most the desired velocity may reach: `speed_limit`, never above the car's top speed."""
+        return car.speed_max if self.speed_limit is None else min(self.speed_limit, car.speed_max)
 
 
 @dataclass
@@ -146,8 +156,9 @@ class TrackingController:
         measured = state.velocity(self.car)
         desired = self.desired + a * self.car.dt
         speed = float(np.linalg.norm(desired))
-        if speed > self.car.speed_max:
-            desired *= self.car.speed_max / speed
+        top = self.cfg.desired_speed_max(self.car)
+        if speed > top:
+            desired *= top / speed
         lead = desired - measured
         # Anti-windup on speeding up only: a desired velocity far below the measured one
         # is a request to brake, which the brakes can follow at once.
@@ -281,7 +292,7 @@ class CarFleet:
         measured = self.velocity()
         desired = self.desired + a * car.dt
         speed = np.linalg.norm(desired, axis=1)
-        desired *= np.minimum(1.0, car.speed_max / np.maximum(speed, 1e-12))[:, None]
+        desired *= np.minimum(1.0, cfg.desired_speed_max(car) / np.maximum(speed, 1e-12))[:, None]
         lead = desired - measured
         lead_norm = np.linalg.norm(lead, axis=1)
         cap = (lead_norm > cfg.max_lead) & (np.linalg.norm(desired, axis=1) > np.linalg.norm(measured, axis=1))
