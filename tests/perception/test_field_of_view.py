@@ -136,3 +136,49 @@ def test_cli_eval_reports_each_field_of_view(masked_model, tmp_path, capsys):
     assert set(out["by_fov"]) == {"360", "180"}
     assert all("noise_share" in m for m in out["sets"].values())
     assert "at 180 deg" in capsys.readouterr().out
+
+
+def test_dropouts_are_seeded_nan_beams_at_the_asked_share():
+    from semnav.perception.evaluate import dropout_scans
+
+    scans = np.full((4000, 36), 5.0, dtype=np.float32)
+    a = dropout_scans(scans, 0.1, np.random.default_rng(3))
+    b = dropout_scans(scans, 0.1, np.random.default_rng(3))
+    assert np.array_equal(np.isnan(a), np.isnan(b)) and a.dtype == scans.dtype
+    assert abs(np.isnan(a).mean() - 0.1) < 0.005  # 144,000 beams: sd of the share 0.0008
+    assert (a[~np.isnan(a)] == 5.0).all()
+    assert dropout_scans(scans, 0.0, np.random.default_rng(3)) is scans
+
+
+def test_the_ceiling_of_a_narrow_sensor_reads_only_its_beams(masked_model):
+    """The supervised 5-NN reference at 180 degrees votes on the seen beams only: what lies
+    behind the sensor cannot change its answer, and it differs from the 360-degree one."""
+    from semnav.perception.evaluate import KnnCeiling
+
+    clf, _ = masked_model
+    ref = KnnCeiling(clf, points=3000, progress=False)
+    data = collect_scans("suburban", (100,), 4, 60, collect_seed=3, progress=False)
+    seen = SPEC.fov_mask(np.pi)
+    half = fov_scans(data["scans"], SPEC, 180.0)
+    junk = np.where(seen, data["scans"], np.random.default_rng(0).uniform(0, 15, data["scans"].shape))
+    assert np.array_equal(ref.predict(half, 180.0), ref.predict(junk, 180.0))
+    assert not np.array_equal(ref.predict(junk, 360.0), ref.predict(junk, 180.0))
+
+
+def test_cli_eval_scores_dropouts_and_the_ceiling_per_field_of_view(masked_model, tmp_path):
+    import json
+
+    from semnav.cli import main
+
+    _, folder = masked_model
+    args = ["perception", "eval", "--model", str(folder), "--robots", "2", "--steps", "40", "--fov", "360", "180",
+            "--suburban-seeds", "100", "--town-seeds", "0", "--no-progress"]
+    assert main(args + ["--out", str(tmp_path / "clean")]) == 0
+    assert main(args + ["--out", str(tmp_path / "drop"), "--dropout", "0.3", "--ceiling"]) == 0
+    clean = json.loads((tmp_path / "clean" / "eval.json").read_text())
+    drop = json.loads((tmp_path / "drop" / "eval.json").read_text())
+    assert clean["dropout"] == 0.0 and drop["dropout"] == 0.3
+    assert {"urban@180deg/knn_ceiling", "rural/knn_ceiling"} <= set(drop["sets"])
+    assert 0.0 <= drop["by_fov"]["180"]["knn_ceiling_macro_recall"] <= 1.0
+    # the same scans with 30 % of their beams lost are not classified as the clean ones
+    assert any(drop["sets"][k]["recall"] != clean["sets"][k]["recall"] for k in clean["sets"])

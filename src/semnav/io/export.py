@@ -12,7 +12,9 @@ the condensed tree (as dense ancestor tables) and the label map are constants in
 `OnnxClassifier` runs it. An edited label_map.json needs a new export.
 
 encoder.onnx: input "ranges" (B, n_beams) float32 in metres (REP-117 values allowed:
-NaN -> the ScanSpec's invalid fill, +inf -> range_max, -inf -> 0, then clipped), output
+NaN -> the ScanSpec's invalid fill, +inf -> range_max, -inf -> 0, then clipped; for a
+mask-channel model, NaN, -inf, negative and beyond-range readings are invalid beams, read
+through the validity mask the graph builds, as the live classifier does), output
 "embedding" (B, latent_dim): the VAE encoder mean, the vector the HDBSCAN clusters were
 fitted on. actor_<landmark>.onnx: input "observation" (B, obs_dim) float32 (the layout of
 `semnav.policy.observation.build_observation`), output "action" (B, 2): the policy's
@@ -52,13 +54,21 @@ def _require_onnx():
 
 def encoder_module(classifier):
     """torch module: raw ranges (B, n_beams) m -> encoder mean (B, D), from a
-    BehaviorClassifier's weights (sanitising and r / range_max inside the graph)."""
+    BehaviorClassifier's weights (sanitising and r / range_max inside the graph).
+
+    A one-channel model reads `ScanSpec.sanitize` (NaN -> the invalid fill, +inf ->
+    range_max, -inf -> 0, clipped). A mask-channel model (issue 16) reads what
+    `BehaviorClassifier.inputs` gives it: the scan contract's validity mask, built in the
+    graph from the readings (+inf and finite ranges in [0, range_max] valid; NaN, -inf,
+    negative and beyond-range invalid), and r / range_max on the valid beams, 0 elsewhere.
+    A sensor's unseen beams therefore come as NaN, as `semnav ingest` writes them."""
     torch = _torch()
     from semnav.perception.vae import ConvVAE, load_state_arrays
 
     spec = classifier.spec
     vae = load_state_arrays(ConvVAE(spec.n_beams, classifier.config.vae), classifier.weights).eval()
     fill = spec.range_max if spec.invalid_fill is None else spec.invalid_fill
+    masked = bool(classifier.config.vae.mask_channel)
 
     class Encoder(torch.nn.Module):
         def __init__(self) -> None:
@@ -66,6 +76,14 @@ def encoder_module(classifier):
             self.vae = vae
 
         def forward(self, ranges):
+            if masked:
+                inf = torch.isinf(ranges)
+                finite = ~(inf | torch.isnan(ranges))
+                valid = (inf & (ranges > 0)) | (finite & (ranges >= 0.0) & (ranges <= spec.range_max))
+                r = torch.where(finite, ranges, torch.full_like(ranges, spec.range_max))  # +inf: range_max
+                x = torch.where(valid, torch.clamp(r, 0.0, spec.range_max) / spec.range_max,
+                                torch.zeros_like(ranges))
+                return self.vae.encode(x, valid.to(ranges.dtype))[0]
             r = torch.where(torch.isnan(ranges), torch.full_like(ranges, fill), ranges)
             r = torch.clamp(r, 0.0, spec.range_max) / spec.range_max  # clamp maps +-inf to the bounds
             return self.vae.encode(r)[0]
@@ -308,7 +326,9 @@ def export_classifier(classifier, path: Path, example: np.ndarray) -> dict:
     meta = {"semnav.vocabulary": json.dumps(list(BEHAVIOURS)), "semnav.scan_spec": json.dumps(spec.to_dict()),
             "semnav.outputs": json.dumps({n: m for n, _, m in CLASSIFIER_OUTPUTS}),
             "semnav.input": "ranges (batch, n_beams) float32 m, REP-117 values allowed (+inf no return, "
-                            "-inf too close, NaN invalid); beam i at angle_min + i * 2 pi / n_beams, CCW"}
+                            "-inf too close, NaN invalid); beam i at angle_min + i * 2 pi / n_beams, CCW"
+                            + ("; mask channel: NaN, -inf, negative and beyond-range beams are unseen (give a "
+                               "sensor's uncovered beams as NaN)" if classifier.config.vae.mask_channel else "")}
     for key, value in meta.items():
         entry = model.metadata_props.add()
         entry.key, entry.value = key, value
@@ -321,6 +341,7 @@ def export_classifier(classifier, path: Path, example: np.ndarray) -> dict:
             "behaviour_agreement_vs_live": float(np.mean(got.behaviour == live.behaviour)),
             "cluster_agreement_vs_live": float(np.mean(got.cluster == live.cluster)),
             "checked_on": f"{len(example)} scans of encoder_example", "scan_spec": spec.to_dict(),
+            "mask_channel": bool(classifier.config.vae.mask_channel),
             "vocabulary": list(BEHAVIOURS), "model": classifier.manifest.get("command"),
             "onnxruntime": ort.__version__}
 
@@ -353,21 +374,25 @@ class OnnxClassifier:
         self._names = np.array(list(self.vocabulary) + ["unknown"], dtype=object)  # -1 -> unknown
         self.chunk = int(chunk)
 
-    def run(self, scans: np.ndarray) -> dict[str, np.ndarray]:
-        """The graph's five outputs by name for a (N, n_beams) batch."""
+    def run(self, scans: np.ndarray, valid: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The graph's five outputs by name for a (N, n_beams) batch; `valid` (bool, like
+        `scans`) marks the beams the sensor saw: the others are given to the graph as NaN
+        (as `BehaviorClassifier.predict(scans, valid)` reads them)."""
         x = np.ascontiguousarray(np.atleast_2d(scans), dtype=np.float32)
         if x.ndim != 2 or x.shape[1] != self.spec.n_beams:
             raise SemnavError(f"scan has shape {np.shape(scans)}; classifier.onnx expects "
                               f"(N, {self.spec.n_beams}) ranges")
+        if valid is not None:
+            x = np.where(np.atleast_2d(np.asarray(valid, dtype=bool)), x, np.float32(np.nan))
         names = [o[0] for o in CLASSIFIER_OUTPUTS]
         parts = [self.session.run(names, {"ranges": x[i:i + self.chunk]}) for i in range(0, len(x), self.chunk)]
         return {n: np.concatenate([p[k] for p in parts]) for k, n in enumerate(names)}
 
-    def predict(self, scans: np.ndarray):
+    def predict(self, scans: np.ndarray, valid: np.ndarray | None = None):
         from semnav.perception.classifier import Prediction
 
         single = np.asarray(scans).ndim == 1
-        out = self.run(scans)
+        out = self.run(scans, valid)
         label = self._names[out["behaviour"]]
         if single:
             return Prediction(str(label[0]), int(out["behaviour"][0]), float(out["confidence"][0]),
@@ -405,6 +430,7 @@ def export_onnx(out: str | Path, classifier=None, policies: dict | None = None,
             networks["encoder"] = {"file": "encoder.onnx", "input": ["ranges", ["batch", spec.n_beams], "m"],
                                    "output": ["embedding", ["batch", classifier.config.vae.latent_dim]],
                                    "max_abs_error_vs_torch": err, "scan_spec": spec.to_dict(),
+                                   "mask_channel": bool(classifier.config.vae.mask_channel),
                                    "model": classifier.manifest.get("command")}
             networks["classifier"] = export_classifier(classifier, tmp / "classifier.onnx",
                                                        encoder_example(spec, n=256, seed=3))

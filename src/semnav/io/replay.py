@@ -7,6 +7,12 @@ unless another is given, and `BehaviourSmoother` with the navigator's smoothing
 (`semnav.nav.navigator.NavigatorConfig`).
 Scans are fed one at a time in step order, as a robot would see them; the smoother starts
 afresh wherever the recording jumps (a simulated robot respawned), as a new run would.
+
+The validity mask (issue 16) travels with the scans: a beam the recording says its sensor
+did not see (a per-scan `valid` array, or the manifest's `unseen_beams`, the beams outside
+the field of view that `semnav ingest` lists) is read back as NaN, REP-117's "no reading",
+so that the classifier's scan contract marks it invalid: a mask-channel model reads it
+through its mask, never as the free space (range_max) the stored, sanitised scan holds.
 """
 
 from __future__ import annotations
@@ -38,6 +44,7 @@ class Run:
     time: np.ndarray  # (T,) s
     truth: np.ndarray | None  # (T,) ground-truth behaviour ids, where recorded
     manifest: dict
+    valid: np.ndarray | None = None  # (T, n_beams) bool, beams the sensor saw (None: all)
 
 
 def load_run(path: str | Path, robot: int = 0) -> Run:
@@ -67,12 +74,36 @@ def load_run(path: str | Path, robot: int = 0) -> Run:
     pose = data["pose"][rows].astype(np.float64) if "pose" in data else np.full((rows.size, 3), np.nan)
     velocity = data["velocity"][rows].astype(np.float64) if "velocity" in data else np.full((rows.size, 2), np.nan)
     truth = data["behaviour"][rows].astype(np.int64) if "behaviour" in data else None
-    return Run(data["scans"][rows], pose, velocity, time, truth, manifest)
+    valid = recorded_validity(path, data, manifest, rows)
+    scans = data["scans"][rows]
+    if valid is not None:
+        scans = np.where(valid, scans, np.nan).astype(np.float32 if scans.dtype.kind != "f" else scans.dtype)
+    return Run(scans, pose, velocity, time, truth, manifest, valid)
+
+
+def recorded_validity(path, data: dict[str, np.ndarray], manifest: dict, rows: np.ndarray) -> np.ndarray | None:
+    """(len(rows), n_beams) bool, the beams the recording's sensor saw: its `valid` array
+    where it has one, AND the beams outside the manifest's `unseen_beams`; None when it
+    records neither (every beam seen, as a simulated recording)."""
+    n_beams = data["scans"].shape[1]
+    valid = None
+    if "valid" in data:
+        valid = np.asarray(data["valid"][rows], dtype=bool)
+    unseen = manifest.get("unseen_beams")
+    if unseen:
+        if not isinstance(unseen, list) or not all(isinstance(b, int) and not isinstance(b, bool)
+                                                   and 0 <= b < n_beams for b in unseen):
+            raise SemnavError(f"{path}: the manifest's 'unseen_beams' must list beam indices 0..{n_beams - 1}, "
+                              f"got {str(unseen)[:80]}")
+        covered = np.ones(n_beams, dtype=bool)
+        covered[unseen] = False
+        valid = np.broadcast_to(covered, (len(rows), n_beams)) if valid is None else valid & covered
+    return None if valid is None else np.ascontiguousarray(valid)
 
 
 # array -> (trailing shape, dtype kinds) a recording's arrays must have; each has one row per scan.
 RECORDING_ARRAYS = {"scans": (None, "fiu"), "pose": ((3,), "fiu"), "velocity": ((2,), "fiu"), "time": ((), "fiu"),
-                    "step": ((), "iu"), "robot": ((), "iu"), "behaviour": ((), "iu")}
+                    "step": ((), "iu"), "robot": ((), "iu"), "behaviour": ((), "iu"), "valid": ("beams", "b")}
 
 
 def _check_recording(path, data: dict[str, np.ndarray]) -> None:
@@ -86,10 +117,11 @@ def _check_recording(path, data: dict[str, np.ndarray]) -> None:
         if name == "scans" or name not in data:
             continue
         a = data[name]
+        trailing = scans.shape[1:] if trailing == "beams" else trailing
         if a.dtype.kind not in kinds or a.shape[:1] != scans.shape[:1] or a.shape[1:] != trailing:
             want = (len(scans),) + trailing
-            raise SemnavError(f"{path}: '{name}' must be {want} {'integers' if kinds == 'iu' else 'numbers'} "
-                              f"(one row per scan), got {a.dtype} {a.shape}")
+            kind = {"iu": "integers", "b": "booleans"}.get(kinds, "numbers")
+            raise SemnavError(f"{path}: '{name}' must be {want} {kind} (one row per scan), got {a.dtype} {a.shape}")
     if "manifest" in data and (data["manifest"].shape != () or data["manifest"].dtype.kind not in "US"):
         raise SemnavError(f"{path}: 'manifest' must be one JSON string")
 
@@ -100,10 +132,14 @@ def run_breaks(pose: np.ndarray) -> np.ndarray:
     return np.concatenate([[True], np.nan_to_num(step, nan=0.0) > JUMP])
 
 
-def classify_run(scans: np.ndarray, classifier, smoother, breaks: np.ndarray) -> dict[str, np.ndarray]:
+def classify_run(scans: np.ndarray, classifier, smoother, breaks: np.ndarray,
+                 valid: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Raw and smoothed labels of each scan, fed in order; `smoother.reset()` at breaks.
-    The encoder and clusters run batched (they have no memory), the smoother per step."""
-    pred = classifier.predict(np.asarray(scans))
+    The encoder and clusters run batched (they have no memory), the smoother per step.
+    valid: (T, n_beams) bool, beams the sensor saw, passed to the classifier (None: the
+    readings say; `load_run` has already written unseen beams as NaN)."""
+    scans = np.asarray(scans)
+    pred = classifier.predict(scans) if valid is None else classifier.predict(scans, valid)
     smoothed = []
     for label, new_run in zip(pred.label, breaks):
         if new_run:

@@ -102,11 +102,17 @@ def register(sub) -> None:
                    help=f"0.1 s steps per robot, 1 to {MAX_STEPS:,}; seeds x robots x steps at most "
                         f"{MAX_SCANS:,} per set (default 500)")
     e.add_argument("--ceiling", action="store_true",
-                   help="also score a supervised 5-NN on raw scans (an estimate of what one scan can tell)")
+                   help="also score a supervised 5-NN on raw scans (an estimate of what one scan can tell), at "
+                        "each --fov on the beams that sensor sees")
     e.add_argument("--fov", type=int_in(1, 360, "fov"), nargs="+", default=[360],
                    help="fields of view to score, degrees, a forward-facing sensor each (default 360)")
     e.add_argument("--sensor-model", action="store_true",
                    help="collect the held-out sets with the sensor model instead of ideal scans")
+    e.add_argument("--dropout", type=fraction, default=0.0,
+                   help="lose each beam of every scored scan (NaN, REP-117 'no reading') with this probability, "
+                        "a driver's dropouts (issue 17) (default %(default)s)")
+    e.add_argument("--dropout-seed", type=seed_int, default=0,
+                   help="seed of the dropout draws (default %(default)s)")
     e.add_argument("--real", action="store_true",
                    help="score the real 2D LiDAR set instead (SLAM-corrected CARMEN logs of four buildings, "
                         "labelled geometrically: semnav/data/real2d/README.md); writes real.json in --out")
@@ -229,15 +235,17 @@ def _eval(args) -> int:
     clf = BehaviorClassifier.load(_model_path(args))
     summary = run_eval(clf, args.out, _sets(args), args.robots, args.steps, ceiling=args.ceiling,
                        progress=not args.no_progress, fovs=tuple(float(f) for f in args.fov),
-                       sensor=args.sensor_model)
+                       sensor=args.sensor_model, dropout=args.dropout, dropout_seed=args.dropout_seed)
     for name, m in summary["sets"].items():
         noise = f"  noise {m['noise_share']:.4f}" if "noise_share" in m else ""  # the kNN ceiling has none
         print(f"{name:24s} macro recall {m['macro_recall']:.3f}  non-adjacent {m['non_adjacent_share']:.4f}  "
               f"unlabeled {m['unlabeled_share']:.4f}{noise}  ({m['scans']} scans)")
     if len(args.fov) > 1:
         for fov, m in summary["by_fov"].items():
+            ceiling = (f"  5-NN ceiling {m['knn_ceiling_macro_recall']:.3f}" if "knn_ceiling_macro_recall" in m
+                       else "")
             print(f"mean over sets at {fov:>3s} deg: macro recall {m['macro_recall']:.3f}  "
-                  f"noise {m['noise_share']:.4f}")
+                  f"noise {m['noise_share']:.4f}{ceiling}")
     print(f"written to {args.out}/eval.json, eval.md, eval.csv, confusion_*.png")
     return 0
 

@@ -76,22 +76,35 @@ class KnnCeiling:
     scans with their ground-truth labels (a behaviour-balanced subsample of the model's own
     training drives, drawn as the HDBSCAN subsample is).
     What it cannot separate from one scan, no clustering of one scan will: it estimates how
-    much of the confusion is in the data (labels that the scan does not determine)."""
+    much of the confusion is in the data (labels that the scan does not determine).
+
+    Per field of view (issue 16): `predict(scans, fov)` votes among training scans seen
+    through the same forward-facing sector (the unseen beams zeroed in both, so the
+    distance is over the seen beams only): the ceiling of one scan of that sensor."""
 
     def __init__(self, clf: BehaviorClassifier, k: int = 5, points: int = 40000, progress: bool = True) -> None:
-        from sklearn.neighbors import KNeighborsClassifier
-
-        from semnav.perception.dataset import fit_subsample, normalise, training_scans
+        from semnav.perception.dataset import fit_subsample, training_scans
 
         train = training_scans(clf.config.data, clf.spec, progress)
         idx = fit_subsample(train["behaviour"], points, balance=True, seed=0)
-        self.spec = clf.spec
-        self.knn = KNeighborsClassifier(k).fit(normalise(train["scans"][idx], clf.spec), train["behaviour"][idx])
+        self.spec, self.k = clf.spec, k
+        self._scans, self._labels = train["scans"][idx], train["behaviour"][idx]
+        self._knn: dict[float, object] = {}
 
-    def predict(self, scans: np.ndarray) -> np.ndarray:
-        from semnav.perception.dataset import normalise
+    def _features(self, scans: np.ndarray, fov: float) -> np.ndarray:
+        from semnav.perception.dataset import normalise, normalise_masked
 
-        return self.knn.predict(normalise(scans, self.spec))
+        if fov >= 360.0:
+            return normalise(scans, self.spec)
+        x, _ = normalise_masked(scans, self.spec, self.spec.fov_mask(np.radians(fov)))
+        return x
+
+    def predict(self, scans: np.ndarray, fov: float = 360.0) -> np.ndarray:
+        from sklearn.neighbors import KNeighborsClassifier
+
+        if fov not in self._knn:
+            self._knn[fov] = KNeighborsClassifier(self.k).fit(self._features(self._scans, fov), self._labels)
+        return self._knn[fov].predict(self._features(scans, fov))
 
 
 def fov_scans(scans: np.ndarray, spec, fov_deg: float) -> np.ndarray:
@@ -103,6 +116,15 @@ def fov_scans(scans: np.ndarray, spec, fov_deg: float) -> np.ndarray:
     return np.where(seen, scans, np.nan).astype(scans.dtype)
 
 
+def dropout_scans(scans: np.ndarray, share: float, rng: np.random.Generator) -> np.ndarray:
+    """`scans` with each beam lost (NaN: REP-117 "no reading") independently with
+    probability `share` (issue 17: a driver's dropouts). Beams already NaN stay NaN."""
+    if share <= 0.0:
+        return scans
+    lost = rng.random(scans.shape) < share
+    return np.where(lost, np.nan, scans).astype(scans.dtype)
+
+
 def set_name(name: str, fov_deg: float) -> str:
     """A held-out set's row name: `name` at 360 degrees (as before issue 16), else
     `name@<fov>deg`."""
@@ -111,34 +133,42 @@ def set_name(name: str, fov_deg: float) -> str:
 
 def run_eval(clf: BehaviorClassifier, out: str | Path, sets: tuple[HeldOutSet, ...] = DEFAULT_SETS,
              robots: int = 32, steps: int = 500, ceiling: bool = False, progress: bool = True,
-             fovs: tuple[float, ...] = (360.0,), sensor: bool = False) -> dict:
+             fovs: tuple[float, ...] = (360.0,), sensor: bool = False, dropout: float = 0.0,
+             dropout_seed: int = 0) -> dict:
     """Collect each held-out set, classify it, and write per set `confusion_<name>.png/json`
     and a summary `eval.json`, `eval.md`, `eval.csv` in `out`. With `ceiling`, each set is
     also scored by the supervised KnnCeiling reference (rows `<name>/knn_ceiling`).
     fovs: fields of view in degrees (issue 16): each set is also scored as a forward-facing
     sensor of that field of view would see it (rows `<name>@<fov>deg`), and `by_fov` holds
     the mean over sets of macro recall and noise share per field of view. sensor: collect
-    the sets with the sensor model (semnav.sensors.sensor_model) instead of ideal scans."""
+    the sets with the sensor model (semnav.sensors.sensor_model) instead of ideal scans.
+    dropout: each beam of every scored scan is lost (NaN) with this probability (issue 17),
+    drawn from a generator seeded by (dropout_seed, set, field of view). With `ceiling`, the
+    supervised reference is scored at every field of view on the same scans (rows
+    `<row>/knn_ceiling`; it is fitted on whole scans, so dropouts cost it too)."""
     from semnav.perception.plots import confusion_figure
     from semnav.sensors.sensor_model import SensorModelConfig
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     summary = {"model": clf.manifest.get("name", "?"), "robots": robots, "steps": steps, "sensor_model": sensor,
-               "fovs": list(fovs), "sets": {}}
+               "fovs": list(fovs), "dropout": dropout, "dropout_seed": dropout_seed, "sets": {}}
     reference = KnnCeiling(clf, progress=progress) if ceiling else None
-    for s, fov in ((s, fov) for s in sets for fov in fovs):
+    for k, (s, fov) in enumerate((s, fov) for s in sets for fov in fovs):
         if fov == fovs[0]:
             data = collect_scans(s.town, s.seeds, robots, steps, collect_seed=7, spec=clf.spec, progress=progress,
                                  sensor=SensorModelConfig() if sensor else None)
-        counts, m = evaluate_scans(clf, fov_scans(data["scans"], clf.spec, fov), data["behaviour"])
+        rng = np.random.default_rng([dropout_seed, k])
+        scans = dropout_scans(fov_scans(data["scans"], clf.spec, fov), dropout, rng)
+        counts, m = evaluate_scans(clf, scans, data["behaviour"])
         norm = counts / np.maximum(counts.sum(axis=1, keepdims=True), 1)
         m.update(town=s.town, seeds=list(s.seeds), fov=fov)
         name = set_name(s.name, fov)
         summary["sets"][name] = m
-        if reference is not None and fov >= 360.0:
-            km = metrics(confusion(data["behaviour"], reference.predict(data["scans"])))
-            summary["sets"][f"{s.name}/knn_ceiling"] = {**km, "town": s.town, "seeds": list(s.seeds)}
+        if reference is not None:
+            km = metrics(confusion(data["behaviour"], reference.predict(scans, fov)))
+            summary["sets"][f"{name}/knn_ceiling"] = {**km, "town": s.town, "seeds": list(s.seeds), "fov": fov,
+                                                      "reference": True}
         stem = name.replace("@", "_")
         with atomic_path(out / f"confusion_{stem}.json") as tmp:
             tmp.write_text(json.dumps({"rows": list(BEHAVIOURS), "columns": COLUMNS, "counts": counts.tolist(),
@@ -152,6 +182,10 @@ def run_eval(clf: BehaviorClassifier, out: str | Path, sets: tuple[HeldOutSet, .
                                       "sets": len(rows)}
                          for fov in fovs
                          if (rows := [m for m in summary["sets"].values() if m.get("fov") == fov and "noise_share" in m])}
+    for fov, entry in summary["by_fov"].items():
+        ref = [m["macro_recall"] for m in summary["sets"].values() if m.get("reference") and f"{m['fov']:g}" == fov]
+        if ref:
+            entry["knn_ceiling_macro_recall"] = float(np.mean(ref))
     with atomic_path(out / "eval.json") as tmp:
         tmp.write_text(json.dumps(summary, indent=1) + "\n")
     header = ["set", "scans", "macro_recall", "non_adjacent_share", "unlabeled_share", "noise_share", *BEHAVIOURS]
