@@ -82,15 +82,14 @@ def run_transfer_command(args) -> int:
     from dataclasses import replace
 
     from semnav.sim3d.lidar import LidarConfig
-    from semnav.sim3d.sim import Sim3DConfig
     from semnav.errors import ConfigError
     from semnav.experiments.methods import method_factory
-    from semnav.experiments.transfer import run_transfer
+    from semnav.experiments.transfer import TRANSFER_SIM, run_transfer
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     for m in methods:
         method_factory(m, "car")  # unknown names fail here, before any work
-    cfg = replace(Sim3DConfig(), lidar=replace(LidarConfig.preset(args.lidar), scan_rays_only=True))
+    cfg = replace(TRANSFER_SIM, lidar=replace(LidarConfig.preset(args.lidar), scan_rays_only=True))
     tables = [t.strip() for t in args.tables.split(",") if t.strip()]
     if not methods or not tables:
         raise ConfigError("--methods and --tables must each name at least one entry")

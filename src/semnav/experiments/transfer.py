@@ -56,13 +56,20 @@ from semnav.maps.plan import Plan
 from semnav.nav.method import Method
 from semnav.sim3d.lidar import LidarConfig
 from semnav.sim3d.sim import Sim3D, Sim3DConfig, Sim3DFleet
+from semnav.sim.car import ControllerConfig
+from semnav.sim.dynamics import RobotConfig
 from semnav.vocabulary import BEHAVIOURS
 
 CAR_START_CLEARANCE = 2.1  # m: half the car's diagonal (1.9 m x 0.85 m) plus margin
 CAR_MISSIONS = MissionConfig(start_clearance=CAR_START_CLEARANCE)
 # The methods read the 36-beam scan, never the cloud: cast only the rays that can reach it
-# (the same scans from 40% of the rays, `semnav.sim3d.lidar.scan_ray_mask`).
-TRANSFER_SIM = Sim3DConfig(lidar=LidarConfig(scan_rays_only=True))
+# (the same scans from 40% of the rays, `semnav.sim3d.lidar.scan_ray_mask`). The tracking
+# controller emulates the 2D double integrator the policies were trained on, its 2 m/s
+# speed clip included (the car could do 2.5 m/s: at that speed it was carried through the
+# turns the disk's policies start late; validation missions, mission seed 1, long: suburban
+# at rotation 15 5/10 -> 8/10, urban at skew 30 5/10 -> 8/10; rural short 7/10 -> 8/10).
+TRANSFER_SIM = Sim3DConfig(lidar=LidarConfig(scan_rays_only=True),
+                           controller=ControllerConfig(speed_limit=RobotConfig().speed_max))
 
 # condition -> (town, clutter) of semnav.experiments.conditions
 CONDITIONS: dict[str, tuple[str, str]] = {
