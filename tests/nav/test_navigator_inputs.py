@@ -13,7 +13,7 @@ from semnav.maps.missions import sample_missions
 from semnav.maps.overhead import OverheadMap
 from semnav.nav.method import Observation, Status
 from semnav.experiments.runner import run_missions
-from semnav.nav.navigator import NavigatorConfig, SemanticNavigator
+from semnav.nav.navigator import NavigatorConfig, SemanticNavigator, default_models
 from semnav.world.towns import make_town
 
 WEIRD = st.sampled_from([np.nan, np.inf, -np.inf, -1.0, -1e308, 1e308, 0.0, 1e-9, 15.0, 16.0])
@@ -65,6 +65,37 @@ def test_a_broken_policy_asks_for_nothing(mission):
     nav.reset(None, mission.plan, 0.0)
     accel, _ = nav.step(np.full(36, 1.0), 0.0, np.array([1.0, 0.0]))
     assert np.isfinite(accel).all()
+
+
+class _Recording:
+    """The shipped classifier, recording what the navigator hands it; `uses_mask` as given."""
+
+    def __init__(self, inner, uses_mask: bool):
+        self.inner, self.uses_mask, self.calls = inner, uses_mask, []
+
+    def predict(self, scans, valid=None):
+        self.calls.append((np.array(scans), None if valid is None else np.array(valid)))
+        return self.inner.predict(scans)
+
+
+@pytest.mark.parametrize("uses_mask", [True, False])
+def test_a_mask_model_is_told_which_beams_had_no_reading(mission, uses_mask):
+    """NaN and -inf beams are filled by the scan contract for every consumer; a classifier
+    that reads the validity mask also gets the mask (those beams False), a one-channel one
+    the filled ranges alone (issue 16: no unseen beam is read as free space)."""
+    classifier, policies = default_models()
+    clf = _Recording(classifier, uses_mask)
+    nav = SemanticNavigator(clf, policies)
+    nav.reset(None, mission.plan, 0.0)
+    scan = np.full(36, 6.0)
+    scan[[3, 4, 20]] = [np.nan, -np.inf, np.nan]
+    nav.step(scan, 0.0, np.array([1.0, 0.0]))
+    (ranges, valid), = clf.calls
+    assert np.isfinite(ranges).all() and ranges[3] == ranges[4] == ranges[20] == 6.0
+    if uses_mask:
+        assert list(np.flatnonzero(~valid)) == [3, 4, 20]
+    else:
+        assert valid is None
 
 
 class _Corrupted:

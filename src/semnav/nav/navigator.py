@@ -171,12 +171,13 @@ class SemanticNavigator:
         one classifier call per classifier and the commands."""
         n = len(navigators)
         ranges = np.zeros((n, navigators[0].spec.n_beams)) if n else np.zeros((0, 36))
+        valid = np.ones(ranges.shape, dtype=bool)  # the beams with a reading (ScanSpec.contract)
         velocity, yaw = np.zeros((n, 2)), np.zeros(n)
         fault = [""] * n
         for k, nav in enumerate(navigators):
             v = np.asarray(velocities[k], dtype=np.float64).reshape(-1)
             try:
-                ranges[k] = nav.spec.contract(scans[k])[0]
+                ranges[k], valid[k] = nav.spec.contract(scans[k])
             except ValueError:
                 fault[k] = f"scan has shape {np.shape(scans[k])}; expected ({nav.spec.n_beams},)"
             if v.shape != (2,) or not np.isfinite(v).all():
@@ -192,8 +193,14 @@ class SemanticNavigator:
             by_classifier.setdefault(id(navigators[k].classifier), []).append(k)
         labels, confidence = {}, {}
         for members in by_classifier.values():
+            classifier = navigators[members[0]].classifier
             scans_in = ranges[members[0]] if len(members) == 1 else ranges[members]
-            pred = navigators[members[0]].classifier.predict(scans_in)
+            # A model that reads the validity mask is told which beams had no reading (a filled
+            # beam is no free space to it); a one-channel model reads the filled ranges alone.
+            if getattr(classifier, "uses_mask", False):
+                pred = classifier.predict(scans_in, valid[members[0]] if len(members) == 1 else valid[members])
+            else:
+                pred = classifier.predict(scans_in)
             label, conf = np.atleast_1d(pred.label), np.atleast_1d(pred.confidence)
             for j, k in enumerate(members):
                 labels[k], confidence[k] = str(label[j]), float(conf[j])
