@@ -156,6 +156,9 @@ def test_fragments_of_a_270_degree_scanner_give_its_unseen_beams(tmp_path):
     _, seen = laserscan_to_ranges(np.ones(n), g, SPEC)
     assert info["unseen_beams"] == np.flatnonzero(~seen).tolist() == list(range(14, 22))  # 140..210 degrees
     assert info["partial_scans"] == 0
+    # each scan records the beams it saw, for replay's mask (issue 16)
+    assert arrays["valid"].shape == (4, 36) and not arrays["valid"][:, 14:22].any()
+    assert arrays["valid"][:, seen].all()
 
 
 def test_a_dropped_fragment_gives_a_partial_scan_not_a_merged_one():

@@ -504,8 +504,13 @@ def read_bag(path: str | Path | list, cfg: BagIngestConfig, spec: ScanSpec,
     n = len(stamp)
     seen = np.stack(seen)
     covered = seen.any(axis=0)  # the sensor's field of view: beams some scan saw
+    raw = np.stack(scans)[order]
+    # The beams each scan saw and read (REP-117: NaN or -inf is no reading), kept beside the
+    # sanitised ranges so that replay hands a mask model what the sensor did not see.
+    readable = spec.contract(raw)[1]
     arrays = {
-        "scans": spec.sanitize(np.stack(scans)[order]).astype(np.float32),
+        "scans": spec.sanitize(raw).astype(np.float32),
+        "valid": seen[order] & readable,
         "pose": state[:, :3].astype(np.float32),
         "velocity": state[:, 3:].astype(np.float32),
         "robot": np.zeros(n, dtype=np.int16),
