@@ -133,13 +133,16 @@ class _Corrupted:
 
 def test_nan_beams_and_dropouts_cost_few_missions():
     """30 short missions, clean and with one NaN beam in 5% of scans and 10% of beams lost:
-    every command and pose stays finite, and pooled success drops by at most 0.10 (issue
-    17 asks 0.05 per task; measured per task in docs/RESULTS.md, not met on every task)."""
+    every command and pose stays finite, and success drops by at most 0.05 per task
+    (issue 17's bound; bridges lost 0.20 while the classifier read a lost beam as the
+    nearer neighbour, docs/RESULTS.md)."""
     world = make_town("suburban", 0)
     omap = OverheadMap.from_world(world)
     missions = sample_missions(world, "short", 30, seed=5, omap=omap)
     clean = run_missions(world, missions, SemanticNavigator.from_defaults, omap=omap, progress=False)
     seeds = iter(range(100))
     faulty = run_missions(world, missions, lambda: _Corrupted(next(seeds)), omap=omap, progress=False)
-    assert np.mean([r.success for r in faulty]) >= np.mean([r.success for r in clean]) - 0.10 - 1e-9
+    for task in ("bridge", "building", "intersection"):
+        ok = [np.mean([r.success for r in runs if r.mission.task == task]) for runs in (clean, faulty)]
+        assert ok[1] >= ok[0] - 0.05 - 1e-9, (task, ok)
     assert all(np.isfinite(r.trajectory).all() for r in faulty)

@@ -166,18 +166,21 @@ class SemanticNavigator:
 
     @staticmethod
     def _batch(navigators, scans, velocities, yaws) -> np.ndarray:
-        """Each scan through its navigator's scan contract once (the same ranges go to the
-        classifier, the cursor, the policy and the safety filter); faults set aside; then
-        one classifier call per classifier and the commands."""
+        """Each scan through its navigator's scan contract (the same ranges and validity
+        mask go to the cursor, the policy and the safety filter, and to the classifier with
+        its own reading of the lost beams); faults set aside; then one classifier call per
+        classifier and the commands."""
         n = len(navigators)
         ranges = np.zeros((n, navigators[0].spec.n_beams)) if n else np.zeros((0, 36))
         valid = np.ones(ranges.shape, dtype=bool)  # the beams with a reading (ScanSpec.contract)
+        views = np.zeros_like(ranges)  # what a one-channel classifier reads: lost beams take the farther neighbour
         velocity, yaw = np.zeros((n, 2)), np.zeros(n)
         fault = [""] * n
         for k, nav in enumerate(navigators):
             v = np.asarray(velocities[k], dtype=np.float64).reshape(-1)
             try:
                 ranges[k], valid[k] = nav.spec.contract(scans[k])
+                views[k] = ranges[k] if valid[k].all() else nav.spec.contract(scans[k], fill="farther")[0]
             except ValueError:
                 fault[k] = f"scan has shape {np.shape(scans[k])}; expected ({nav.spec.n_beams},)"
             if v.shape != (2,) or not np.isfinite(v).all():
@@ -194,13 +197,16 @@ class SemanticNavigator:
         labels, confidence = {}, {}
         for members in by_classifier.values():
             classifier = navigators[members[0]].classifier
-            scans_in = ranges[members[0]] if len(members) == 1 else ranges[members]
-            # A model that reads the validity mask is told which beams had no reading (a filled
-            # beam is no free space to it); a one-channel model reads the filled ranges alone.
+            rows = members[0] if len(members) == 1 else members
+            # A model that reads the validity mask is told which beams had no reading; a
+            # one-channel model reads them as the farther of their neighbours (the nearer,
+            # which the cursor, the policy and the safety filter take, closes the gaps
+            # between fences: shipped model, 10% of beams lost, validation set C, macro
+            # recall 0.68 / 0.70 / 0.66 nearer against 0.79 / 0.75 / 0.75 farther).
             if getattr(classifier, "uses_mask", False):
-                pred = classifier.predict(scans_in, valid[members[0]] if len(members) == 1 else valid[members])
+                pred = classifier.predict(ranges[rows], valid[rows])
             else:
-                pred = classifier.predict(scans_in)
+                pred = classifier.predict(views[rows])
             label, conf = np.atleast_1d(pred.label), np.atleast_1d(pred.confidence)
             for j, k in enumerate(members):
                 labels[k], confidence[k] = str(label[j]), float(conf[j])

@@ -47,13 +47,18 @@ class ScanSpec:
         out = np.where(np.isneginf(out), 0.0, out)
         return np.clip(out, 0.0, self.range_max)
 
-    def contract(self, ranges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def contract(self, ranges: np.ndarray, fill: str = "nearer") -> tuple[np.ndarray, np.ndarray]:
         """The scan contract every consumer of one step shares: (ranges, valid), both
         shaped like `ranges` (..., n_beams). REP-117: +inf is nothing within range (valid,
         range_max); NaN, -inf (no reading), negative and beyond-range values are invalid.
         An invalid beam reads the nearer of its nearest valid neighbours on either side
-        (never free space it did not see); a scan with no valid beam reads 0 everywhere, so
-        a safety filter stops the robot. Raises ValueError on a wrong beam count."""
+        (never free space it did not see: what a safety filter and a policy must assume); a
+        scan with no valid beam reads 0 everywhere, so a safety filter stops the robot.
+        `fill="farther"` reads the farther neighbour instead, for a reader of the scene's
+        shape (the classifier): the nearer one closes the gaps between fences, and a road
+        with lost beams reads as a bridge deck. Raises ValueError on a wrong beam count."""
+        if fill not in ("nearer", "farther"):
+            raise ValueError(f"fill must be 'nearer' or 'farther', got {fill!r}")
         raw = np.asarray(ranges, dtype=np.float64)
         if raw.ndim == 0 or raw.shape[-1] != self.n_beams:
             raise ValueError(f"scan has shape {raw.shape}; expected (..., {self.n_beams}) for {self}")
@@ -69,8 +74,9 @@ class ScanSpec:
         before = np.maximum.accumulate(np.where(tiled, index, -1), axis=1)[:, n:2 * n] % n
         after = np.minimum.accumulate(np.where(tiled, index, 3 * n)[:, ::-1], axis=1)[:, ::-1][:, n:2 * n] % n
         rows = np.arange(len(ok))[:, None]
-        fill = np.minimum(seen[rows, before], seen[rows, after])
-        out = np.where(ok, seen, np.where(ok.any(axis=1, keepdims=True), fill, 0.0))
+        pick = np.minimum if fill == "nearer" else np.maximum
+        filled = pick(seen[rows, before], seen[rows, after])
+        out = np.where(ok, seen, np.where(ok.any(axis=1, keepdims=True), filled, 0.0))
         return out.reshape(raw.shape), valid
 
     def fov_mask(self, fov: float, heading: float = 0.0) -> np.ndarray:
