@@ -366,6 +366,47 @@ def test_casting_only_the_scans_rays_gives_the_same_scan(pattern):
         Lidar3D(full.scene, replace(cfg, scan_rays_only=True))  # the rays depend on the scan they are cast for
 
 
+def test_scans_from_the_rays_bearings_equal_the_arctangent_path():
+    """The spinning pattern's clouds carry each return's bearing from its ray
+    (`edge_clear_bearings`: every ray half a degree from a bin or sector edge), which spares
+    the conversion its arctangents: on rural ground, over decks and past buildings, with
+    range noise on, the scans are the ones atan2 of the points gives, bit for bit, for one
+    cloud and many; a cloud converted for another layout ignores its bearings."""
+    from dataclasses import replace
+
+    from semnav.sim3d.lidar import clouds_to_scans
+
+    world = make_town("rural", 0)
+    sim = Sim3D(world, Sim3DConfig(lidar=LidarConfig(scan_rays_only=True)))
+    spec, cfg = sim.cfg.spec, sim.cfg.lidar
+    clouds = []
+    for pose in [(-60.0, 5.0, 0.3), (10.0, -40.0, 1.9), (45.0, 30.0, -2.5)]:
+        step = sim.reset(*pose)
+        for _ in range(3):
+            clouds.append(step.cloud)
+            step = sim.step(np.array([1.0, 0.5]))
+    assert all(c.bearing is not None and c.layout == (spec, cfg) for c in clouds)
+    plain = [replace(c, bearing=None, layout=None) for c in clouds]
+    np.testing.assert_array_equal(clouds_to_scans(clouds, spec, cfg), clouds_to_scans(plain, spec, cfg))
+    for c, p in zip(clouds, plain):
+        np.testing.assert_array_equal(cloud_to_scan(c, spec, cfg), cloud_to_scan(p, spec, cfg))
+    wide = ScanSpec(n_beams=40)  # other bins: the bearings were cleared for 36 beams only
+    np.testing.assert_array_equal(cloud_to_scan(clouds[0], wide, cfg), cloud_to_scan(plain[0], wide, cfg))
+
+
+def test_rays_on_an_edge_give_no_bearings():
+    from semnav.sim3d.lidar import edge_clear_bearings
+
+    cfg, spec = LidarConfig(), ScanSpec()
+    assert edge_clear_bearings(directions(cfg), cfg, spec) is not None
+    conv, _ = cfg.beam_conversion(spec)
+    on_bin_edge = np.array([[math.cos(conv.angle_min + 3 * conv.angle_increment),
+                             math.sin(conv.angle_min + 3 * conv.angle_increment), 0.0]])
+    on_sector_edge = np.array([[math.cos(math.radians(4.0)), math.sin(math.radians(4.0)), 0.0]])
+    assert edge_clear_bearings(on_bin_edge, cfg, spec) is None
+    assert edge_clear_bearings(on_sector_edge, cfg, spec) is None
+
+
 # --- many cars at once ---------------------------------------------------------------------
 
 def _two_fleets(base: Sim3D, starts: list) -> tuple[list, list]:

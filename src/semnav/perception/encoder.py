@@ -11,6 +11,7 @@ is fitted and when it predicts, so its embeddings are the same numbers in both.
 from __future__ import annotations
 
 import numpy as np
+from threadpoolctl import ThreadpoolController
 
 from semnav.perception.config import VAEConfig
 from semnav.perception.vae import conv_lengths
@@ -70,6 +71,8 @@ class NumpyEncoder:
         # Only the mean half of the output layer is needed for the embedding.
         self.out_w = np.ascontiguousarray(np.asarray(weights["enc_out.weight"], dtype=np.float64)[: cfg.latent_dim].T)
         self.out_b = np.asarray(weights["enc_out.bias"], dtype=np.float64)[: cfg.latent_dim]
+        # Found once: a threadpoolctl controller costs ~0.5 ms to build, its limit() ~25 us.
+        self._blas = ThreadpoolController()
 
     def __call__(self, x: np.ndarray, m: np.ndarray | None = None) -> np.ndarray:
         """x: (B, L) normalised scans -> (B, D) float64 embeddings; m: (B, L) validity
@@ -78,14 +81,14 @@ class NumpyEncoder:
         if self.mask_channel:
             m = np.ones_like(x) if m is None else np.asarray(m, dtype=np.float64)
             x = np.stack([x * m, m], axis=-1)  # (B, L, 2)
-        if len(x) <= CHUNK:
-            return self._forward(x)
-        # Large batches: cache-sized chunks on one BLAS thread. Measured on the 2-core
-        # project machine, a whole 12,800-scan batch ran at 4k scans/s (memory-bound
-        # intermediates, BLAS threads fighting), 128-scan chunks on one thread at 34k/s.
-        from threadpoolctl import threadpool_limits
-
-        with threadpool_limits(1, user_api="blas"):
+        # One BLAS thread at every batch size, large batches in cache-sized chunks. Measured
+        # on the 2-core project machine: a whole 12,800-scan batch ran at 4k scans/s
+        # (memory-bound intermediates, BLAS threads fighting), 128-scan chunks on one thread
+        # at 34k/s; and a live batch of 24 scans (the 3D missions' classifier call) took
+        # 10.6 ms on two threads beside other jobs, 0.67 ms on one.
+        with self._blas.limit(limits=1, user_api="blas"):
+            if len(x) <= CHUNK:
+                return self._forward(x)
             return np.concatenate([self._forward(x[i:i + CHUNK]) for i in range(0, len(x), CHUNK)])
 
     def _forward(self, x: np.ndarray) -> np.ndarray:

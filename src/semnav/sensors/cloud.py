@@ -29,7 +29,7 @@ IV 2010; Autoware's ray_ground_filter):
 The sensor is kept honest: points are only measured, never made up. A bin with no return
 in the band stays a no-return bin for the scan conversion (REP-117 +inf), as before.
 
-`ground_elevation` is the vectorised version (over many clouds at once with `cloud`);
+`ground_elevation` is the fast version (over many clouds at once with `cloud`, compiled by numba);
 `reference_ground_elevation` is the same rule written point by point and cell by cell, and
 the fast one is tested against it.
 """
@@ -39,6 +39,7 @@ from __future__ import annotations
 import math
 from dataclasses import asdict, dataclass
 
+import numba
 import numpy as np
 
 from semnav.errors import ConfigError
@@ -81,9 +82,10 @@ class GroundConfig:
         return asdict(self)
 
 
-def _cell_of(x: np.ndarray, y: np.ndarray, cfg: GroundConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(sector, cell) index of each point, vectorised."""
-    a = np.arctan2(y, x)
+def _cell_of(x: np.ndarray, y: np.ndarray, cfg: GroundConfig,
+             bearing: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(sector, cell) index of each point, vectorised; `bearing`: atan2(y, x) if known."""
+    a = np.arctan2(y, x) if bearing is None else np.array(bearing, dtype=np.float64)
     a -= np.floor(a * (1 / _TWO_PI)) * _TWO_PI  # [0, 2 pi)
     sector = np.minimum((a * (cfg.sectors / _TWO_PI)).astype(np.int64), cfg.sectors - 1)
     r = np.sqrt(x * x + y * y)
@@ -91,20 +93,25 @@ def _cell_of(x: np.ndarray, y: np.ndarray, cfg: GroundConfig) -> tuple[np.ndarra
     return sector, cell
 
 
-def _in_reach(base, g, r_gap, rk, cfg: GroundConfig):
+@numba.njit(cache=True)
+def _in_reach(base: float, g: float, r_gap: float, rk: float, max_slope: float, max_step: float,
+              prior_slope: float, sensor_ground_z: float) -> bool:
     """Whether a layer whose lowest return is `base` is within reach of the last ground `g`
-    (found `r_gap` m before this cell, at range `rk`); works on floats and arrays alike."""
-    slope = abs(base - g) <= cfg.max_slope * r_gap + cfg.max_step
-    prior = abs(base - cfg.sensor_ground_z) <= cfg.prior_slope * rk + cfg.max_step
-    return slope | prior
+    (found `r_gap` m before this cell, at range `rk`); the GroundConfig fields by name.
+    An empty layer's infinite base is never in reach."""
+    return (abs(base - g) <= max_slope * r_gap + max_step
+            or abs(base - sensor_ground_z) <= prior_slope * rk + max_step)
 
 
 def ground_elevation(points: np.ndarray, cfg: GroundConfig, cloud: np.ndarray | None = None,
-                     n_clouds: int | None = None) -> np.ndarray:
+                     n_clouds: int | None = None, bearing: np.ndarray | None = None) -> np.ndarray:
     """z (N,) float64 of the ground under each point of `points` (N, >=3: x, y, z), in the
     cloud's frame. `cloud` (N,) int: which of `n_clouds` clouds each point belongs to (each
     has its own ground; all share `cfg`); None: one cloud. Points with a NaN coordinate get
-    NaN."""
+    NaN. `bearing` (N,) rad: atan2(y, x) of each point where the caller knows it (a LiDAR
+    knows each return's firing azimuth), sparing the arctangents; the caller vouches that
+    none lies within rounding of a sector edge (`semnav.sim3d.lidar.edge_clear_bearings`),
+    so the sectors are those of atan2."""
     pts = np.asarray(points)
     if pts.ndim != 2 or pts.shape[1] < 3:
         raise ValueError(f"points must have shape (N, >=3) holding x, y, z; got {pts.shape}")
@@ -116,41 +123,63 @@ def ground_elevation(points: np.ndarray, cfg: GroundConfig, cloud: np.ndarray | 
         cloud = np.asarray(cloud, np.int64)
         n_clouds = int(cloud.max()) + 1 if n_clouds is None and n else int(n_clouds or 0)
     ok = np.isfinite(x) & np.isfinite(y) & np.isfinite(z)
+    if bearing is not None:
+        bearing = np.asarray(bearing, dtype=np.float64)
+        ok &= np.isfinite(bearing)  # a NaN bearing would index no sector
+        bearing = np.where(ok, bearing, 0.0)
     S, K = cfg.sectors, cfg.cells
-    sector, cell = _cell_of(np.where(ok, x, 0.0), np.where(ok, y, 0.0), cfg)
+    sector, cell = _cell_of(np.where(ok, x, 0.0), np.where(ok, y, 0.0), cfg, bearing)
     flat = (cloud * S + sector) * K + cell  # cell of each point; rows of K cells are (cloud, sector)
-    size = n_clouds * S * K
-    fo, zo = flat[ok], z[ok]
-    lo = np.full(size, np.inf)
-    np.minimum.at(lo, fo, zo)
-    upper = zo > lo[fo] + cfg.layer_gap
-    top = np.full(size, -np.inf)  # highest return of the lower layer
-    np.maximum.at(top, fo[~upper], zo[~upper])
-    lo2, top2 = np.full(size, np.inf), np.full(size, -np.inf)  # the upper layer
-    np.minimum.at(lo2, fo[upper], zo[upper])
-    np.maximum.at(top2, fo[upper], zo[upper])
-    lo, top, lo2, top2 = (a.reshape(-1, K) for a in (lo, top, lo2, top2))
-    ground = np.empty_like(lo)
-    g = np.full(len(lo), float(cfg.sensor_ground_z))
-    r_last = np.zeros(len(lo))
-    with np.errstate(invalid="ignore"):  # inf - inf in empty cells: NaN compares False
-        for k in range(K):
-            rk = (k + 0.5) * cfg.cell
-            first = (top[:, k] - lo[:, k] <= cfg.max_spread) & _in_reach(lo[:, k], g, rk - r_last, rk, cfg)
-            second = (top2[:, k] - lo2[:, k] <= cfg.max_spread) & _in_reach(lo2[:, k], g, rk - r_last, rk, cfg)
-            new = np.where(first, lo[:, k], np.where(second, lo2[:, k], g))
-            r_last = np.where(first | second, rk, r_last)
-            g = new
-            ground[:, k] = g
-    return np.where(ok, ground.ravel()[flat], np.nan)
+    ground = _ground_cells(flat[ok], z[ok], n_clouds * S, K, float(cfg.sensor_ground_z), float(cfg.cell),
+                           float(cfg.layer_gap), float(cfg.max_spread), float(cfg.max_slope), float(cfg.max_step),
+                           float(cfg.prior_slope))
+    return np.where(ok, ground[flat], np.nan)
+
+
+@numba.njit(cache=True)
+def _ground_cells(flat, z, rows, cells, sensor_ground_z, cell, layer_gap, max_spread, max_slope, max_step,
+                  prior_slope):
+    """Ground z (rows * cells,) of every cell, from the cell `flat` (N,) and height `z` (N,)
+    of each finite point; rows of `cells` cells are (cloud, sector). One compiled pass over
+    the points and one over the cells: as numpy scatters (`np.minimum.at`) and a sweep over
+    whole columns this step took 2 ms a frame for 8 cars."""
+    size = rows * cells
+    lo, top = np.full(size, np.inf), np.full(size, -np.inf)  # the lower layer's lowest and highest return
+    lo2, top2 = np.full(size, np.inf), np.full(size, -np.inf)  # the upper layer's
+    for i in range(len(flat)):
+        if z[i] < lo[flat[i]]:
+            lo[flat[i]] = z[i]
+    for i in range(len(flat)):
+        f, v = flat[i], z[i]
+        if v > lo[f] + layer_gap:
+            lo2[f] = min(lo2[f], v)
+            top2[f] = max(top2[f], v)
+        else:
+            top[f] = max(top[f], v)
+    ground = np.empty(size)
+    for row in range(rows):
+        g, r_last = sensor_ground_z, 0.0
+        for k in range(cells):
+            c = row * cells + k
+            rk = (k + 0.5) * cell
+            r_gap = rk - r_last
+            # An empty layer's spread is -inf - inf = -inf, but its base is never in reach.
+            if top[c] - lo[c] <= max_spread and _in_reach(lo[c], g, r_gap, rk, max_slope, max_step, prior_slope,
+                                                           sensor_ground_z):
+                g, r_last = lo[c], rk
+            elif top2[c] - lo2[c] <= max_spread and _in_reach(lo2[c], g, r_gap, rk, max_slope, max_step,
+                                                               prior_slope, sensor_ground_z):
+                g, r_last = lo2[c], rk
+            ground[c] = g
+    return ground
 
 
 def height_above_ground(points: np.ndarray, cfg: GroundConfig, cloud: np.ndarray | None = None,
-                        n_clouds: int | None = None) -> np.ndarray:
+                        n_clouds: int | None = None, bearing: np.ndarray | None = None) -> np.ndarray:
     """Height (N,) float64 of each point above the ground estimated under it (NaN where a
-    coordinate is NaN)."""
+    coordinate is NaN); the arguments as in `ground_elevation`."""
     pts = np.asarray(points)
-    return pts[:, 2].astype(np.float64) - ground_elevation(pts, cfg, cloud, n_clouds)
+    return pts[:, 2].astype(np.float64) - ground_elevation(pts, cfg, cloud, n_clouds, bearing)
 
 
 def reference_ground_elevation(points: np.ndarray, cfg: GroundConfig) -> np.ndarray:
@@ -178,8 +207,9 @@ def reference_ground_elevation(points: np.ndarray, cfg: GroundConfig) -> np.ndar
             lowest = min(zs, default=math.inf)
             layers = ([v for v in zs if v <= lowest + cfg.layer_gap], [v for v in zs if v > lowest + cfg.layer_gap])
             for layer in layers:  # the lower layer first
-                if layer and max(layer) - min(layer) <= cfg.max_spread and _in_reach(min(layer), g, rk - r_last,
-                                                                                       rk, cfg):
+                if layer and max(layer) - min(layer) <= cfg.max_spread and _in_reach(
+                        min(layer), g, rk - r_last, rk, cfg.max_slope, cfg.max_step, cfg.prior_slope,
+                        cfg.sensor_ground_z):
                     g, r_last = min(layer), rk
                     break
             ground[s, k] = g

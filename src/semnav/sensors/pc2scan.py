@@ -111,22 +111,27 @@ class PointCloudToScanConfig:
 
 
 def _bin_points(points: np.ndarray, cfg: PointCloudToScanConfig, cloud: np.ndarray | None = None,
-                n_clouds: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                n_clouds: int | None = None, bearing: np.ndarray | None = None
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(kept point indices, their bins, their ranges), vectorised. `cloud`, `n_clouds`: the
-    cloud of each point when several are binned at once (each has its own ground)."""
+    cloud of each point when several are binned at once (each has its own ground).
+    `bearing` (N,) rad: atan2(y, x) of each point if the caller knows it; it must lie
+    farther than rounding from every bin and ground-sector edge
+    (`semnav.sim3d.lidar.edge_clear_bearings`), so that the bins are those of atan2."""
     pts = np.asarray(points)
     if pts.ndim != 2 or pts.shape[1] < 3:
         raise ValueError(f"points must have shape (N, >=3) holding x, y, z; got {pts.shape}")
     x = pts[:, 0].astype(np.float64)
     y = pts[:, 1].astype(np.float64)
-    z = pts[:, 2].astype(np.float64) if cfg.ground is None else height_above_ground(pts, cfg.ground, cloud, n_clouds)
+    z = (pts[:, 2].astype(np.float64) if cfg.ground is None
+         else height_above_ground(pts, cfg.ground, cloud, n_clouds, bearing))
     # NaN compares False, so NaN heights fail the band test; NaN x or y give a NaN range.
     # sqrt(x^2 + y^2), not np.hypot: 5x faster here, and LiDAR ranges cannot overflow it.
     r = np.sqrt(x * x + y * y)
     keep = (z >= cfg.min_height) & (z <= cfg.max_height) & (r >= cfg.range_min) & (r <= cfg.range_max)
     idx = np.flatnonzero(keep)
     r = r[idx]
-    rel = np.arctan2(y[idx], x[idx]) - cfg.angle_min
+    rel = (np.arctan2(y[idx], x[idx]) if bearing is None else np.asarray(bearing, np.float64)[idx]) - cfg.angle_min
     rel -= np.floor(rel * (1 / _TWO_PI)) * _TWO_PI  # wrap into [0, 2 pi): np.mod is ~10x slower
     inside = (rel >= 0) & (rel <= cfg.angle_max - cfg.angle_min)
     bins = (rel / cfg.angle_increment).astype(np.int64)
@@ -134,12 +139,16 @@ def _bin_points(points: np.ndarray, cfg: PointCloudToScanConfig, cloud: np.ndarr
     return idx[inside], bins[inside], r[inside]
 
 
-def pointcloud_to_ranges(points: np.ndarray, cfg: PointCloudToScanConfig,
-                         return_index: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+def pointcloud_to_ranges(points: np.ndarray, cfg: PointCloudToScanConfig, return_index: bool = False,
+                         bearing: np.ndarray | None = None) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Ranges (n_bins,) float64 of one cloud `points` (N, >=3: x, y, z, ...) as
     pointcloud_to_laserscan would publish them. With `return_index`, also the index of the
-    point that set each bin (-1 for an empty bin; among equal ranges, the last point)."""
-    idx, bins, r = _bin_points(points, cfg)
+    point that set each bin (-1 for an empty bin; among equal ranges, the last point).
+    `bearing` (N,) rad: atan2(y, x) of each point where the caller knows it (a LiDAR knows
+    each return's firing azimuth), sparing the arctangents, which were a third of the
+    conversion's time; it must lie farther than rounding from every bin and ground-sector
+    edge (`semnav.sim3d.lidar.edge_clear_bearings`), so the scan is the same."""
+    idx, bins, r = _bin_points(points, cfg, bearing=bearing)
     out = np.full(cfg.n_bins, np.inf)
     np.minimum.at(out, bins, r)
     empty = np.isinf(out)
@@ -198,10 +207,11 @@ def _check_bins(spec: ScanSpec, cfg: PointCloudToScanConfig) -> None:
 
 
 def pointclouds_to_ranges(points: np.ndarray, cloud: np.ndarray, n_clouds: int,
-                          cfg: PointCloudToScanConfig) -> np.ndarray:
+                          cfg: PointCloudToScanConfig, bearing: np.ndarray | None = None) -> np.ndarray:
     """Ranges (n_clouds, n_bins) of many clouds at once: `points` (N, >=3) concatenated,
-    `cloud` (N,) the cloud of each point. Row i equals `pointcloud_to_ranges` of cloud i."""
-    idx, bins, r = _bin_points(points, cfg, cloud, n_clouds)
+    `cloud` (N,) the cloud of each point. Row i equals `pointcloud_to_ranges` of cloud i.
+    `bearing`: as in `pointcloud_to_ranges`."""
+    idx, bins, r = _bin_points(points, cfg, cloud, n_clouds, bearing)
     out = np.full(n_clouds * cfg.n_bins, np.inf)
     np.minimum.at(out, np.asarray(cloud, np.int64)[idx] * cfg.n_bins + bins, r)
     out[np.isinf(out)] = cfg.empty_value

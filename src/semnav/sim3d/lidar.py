@@ -159,6 +159,27 @@ def scan_ray_mask(dirs: np.ndarray, cfg: LidarConfig, spec: ScanSpec, margin_deg
     return used[lo] | used[hi]
 
 
+def edge_clear_bearings(dirs: np.ndarray, cfg: LidarConfig, spec: ScanSpec, margin: float = 1e-9) -> np.ndarray | None:
+    """(N,) bearings atan2(y, x) rad of sensor-frame directions, if every one lies farther
+    than `margin` rad from every edge of the bins and ground sectors of `cfg`'s conversion
+    for `spec` (`LidarConfig.beam_conversion`); else None.
+
+    A return's point is its ray's direction times its range, so its own atan2 differs from
+    the ray's by a few ulp (1e-15 rad): with the margin, it falls in the same bin and sector,
+    and the conversion can take the ray's bearing instead of an arctangent per point. The
+    spinning pattern fires at half-degree steps, half a degree from every edge."""
+    conv, _ = cfg.beam_conversion(spec)
+    bearing = np.arctan2(dirs[:, 1], dirs[:, 0])
+    edges = [(conv.angle_min, conv.angle_increment)]
+    if conv.ground is not None:
+        edges.append((0.0, 2 * np.pi / conv.ground.sectors))
+    for origin, width in edges:
+        q = np.mod(bearing - origin, 2 * np.pi) / width
+        if (np.abs(q - np.rint(q)) * width <= margin).any():
+            return None
+    return bearing
+
+
 def directions(cfg: LidarConfig, frame: int = 0) -> np.ndarray:
     """(N, 3) float64 unit beam directions of one frame, in the sensor frame."""
     if cfg.pattern == "spinning32":
@@ -316,10 +337,14 @@ def cast_cylinders(origin: np.ndarray, dirs: np.ndarray, cylinders: np.ndarray) 
 @dataclass
 class Cloud:
     """One LiDAR frame: hit points in the sensor frame (M, 3) m, and what each hit (M,):
-    a FACE_KINDS id, or AGENT_KIND for a moving agent."""
+    a FACE_KINDS id, or AGENT_KIND for a moving agent. `bearing` (M,) rad: each point's
+    atan2(y, x) from its ray, for the scan layout `layout` (ScanSpec, LidarConfig) whose
+    edges no ray lies near (`edge_clear_bearings`); None when not known."""
 
     points: np.ndarray
     kinds: np.ndarray
+    bearing: np.ndarray | None = None
+    layout: tuple[ScanSpec, LidarConfig] | None = None
 
 
 class Lidar3D:
@@ -336,6 +361,10 @@ class Lidar3D:
         self.caster = make_caster(scene, backend)
         self.rng = np.random.default_rng(seed)
         self._fixed = self._kept(directions(cfg)) if cfg.pattern == "spinning32" else None
+        # The fixed pattern's bearings, found once, spare the scan conversion an arctangent per
+        # return (a third of its time; `edge_clear_bearings`).
+        self._bearing = (edge_clear_bearings(self._fixed, cfg, spec)
+                         if self._fixed is not None and spec is not None else None)
         self.frame = 0
 
     def _kept(self, dirs: np.ndarray) -> np.ndarray:
@@ -367,11 +396,19 @@ class Lidar3D:
             agent = t_agent < t
             t = np.where(agent, t_agent, t)
             kinds = np.where(agent, AGENT_KIND, kinds)
+        bearing = self._bearing if dirs_s is self._fixed else None
         keep = t <= self.cfg.max_range
         t, kinds, dirs_s = t[keep], kinds[keep], dirs_s[keep]
         if self.cfg.range_noise > 0:
             t = t + self.rng.normal(0.0, self.cfg.range_noise, size=len(t))
-        return Cloud(dirs_s * t[:, None], kinds)
+        points = dirs_s * t[:, None]
+        if bearing is None:
+            return Cloud(points, kinds)
+        bearing = bearing[keep]
+        behind = t <= 0  # noise carried a return nearer than 5 cm through the sensor: its own bearing
+        if behind.any():
+            bearing[behind] = np.arctan2(points[behind, 1], points[behind, 0])
+        return Cloud(points, kinds, bearing, (self.spec, self.cfg))
 
 
 def cloud_to_scan(cloud: Cloud | np.ndarray, spec: ScanSpec, cfg: LidarConfig,
@@ -383,7 +420,7 @@ def cloud_to_scan(cloud: Cloud | np.ndarray, spec: ScanSpec, cfg: LidarConfig,
     index (n_beams,) of the point that set each beam (-1: none)."""
     points = cloud.points if isinstance(cloud, Cloud) else cloud
     conv, k = cfg.beam_conversion(spec)
-    ranges, winner = pointcloud_to_ranges(points, conv, return_index=True)
+    ranges, winner = pointcloud_to_ranges(points, conv, return_index=True, bearing=_bearings([cloud], spec, cfg))
     scan = spec.sanitize(ranges[::k]).astype(np.float32)
     return (scan, winner[::k]) if return_index else scan
 
@@ -425,8 +462,16 @@ def clouds_to_scans(clouds: Sequence[Cloud | np.ndarray], spec: ScanSpec, cfg: L
         return np.zeros((0, spec.n_beams), np.float32)
     conv, k = cfg.beam_conversion(spec)
     cloud = np.repeat(np.arange(len(points)), [len(p) for p in points])
-    ranges = pointclouds_to_ranges(np.concatenate(points), cloud, len(points), conv)
+    ranges = pointclouds_to_ranges(np.concatenate(points), cloud, len(points), conv, _bearings(clouds, spec, cfg))
     return spec.sanitize(ranges[:, ::k]).astype(np.float32)
+
+
+def _bearings(clouds: Sequence[Cloud | np.ndarray], spec: ScanSpec, cfg: LidarConfig) -> np.ndarray | None:
+    """The clouds' points' bearings, concatenated, if every cloud knows them for this scan
+    layout (`Cloud.layout`); else None (the conversion takes the arctangents)."""
+    if all(isinstance(c, Cloud) and c.bearing is not None and c.layout == (spec, cfg) for c in clouds):
+        return np.concatenate([c.bearing for c in clouds])
+    return None
 
 
 def rays_per_frame(cfg: LidarConfig) -> int:
