@@ -315,6 +315,25 @@ def test_collision_checker(building_scene, bridge_scene):
     assert bridge.in_water(CarState(0.0, 8.0, 0.0))
 
 
+
+def test_fleet_collision_checks_equal_the_checks_car_by_car(building_scene, bridge_scene):
+    """`obstacle_contacts` and `in_water_many` (one query for all cars) say what
+    `obstacle_hits` and `in_water` say of each car, at the contacts' edges too."""
+    car = CarConfig()
+    rng = np.random.default_rng(0)
+    for scene, states in [
+            (building_scene, [CarState(20.0, 0.0, 0.0), CarState(77.9, 0.0, 0.0), CarState(78.3, 0.0, 0.0)]
+             + [CarState(x, y, yaw) for x, y, yaw in rng.uniform([60, -20, -np.pi], [100, 20, np.pi], (40, 3))]),
+            (bridge_scene, [CarState(0.0, 0.0, 0.0), CarState(0.0, 1.8, 0.0), CarState(0.0, 8.0, 0.0)]
+             + [CarState(x, y, yaw) for x, y, yaw in rng.uniform([-20, -10, -np.pi], [20, 10, np.pi], (40, 3))])]:
+        chk = CollisionChecker(scene, car)
+        frames = chassis_frames(states, car, scene.surface_height)
+        alone = [chk.obstacle_hits(s).size > 0 for s in states]
+        assert chk.obstacle_contacts(states, frames).tolist() == alone and 3 < sum(alone) < len(states) - 3
+        wet = [chk.in_water(s) for s in states]
+        assert chk.in_water_many(states).tolist() == wet
+    assert any(wet) and not all(wet)
+
 def test_sim_drives_down_a_road():
     sim = Sim3D(cross_intersection())
     step = sim.reset(-40.0, 0.0, 0.0)

@@ -17,6 +17,8 @@ test there.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import shapely
 
@@ -87,6 +89,21 @@ class CollisionChecker:
             return cand
         return cand[box_triangle_overlap(center, axes, half, self.triangles[cand])]
 
+    def obstacle_contacts(self, states: Sequence[CarState], frames: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+        """(N,) True where car i's body overlaps an obstacle triangle, i.e.
+        `obstacle_hits(states[i], (origins[i], rotations[i])).size > 0`, with `frames` the
+        cars' chassis frames (origins (N, 3), rotations (N, 3, 3)): every footprint in one
+        STRtree query, so that a fleet pays one call instead of one per car."""
+        origins, rotations = frames
+        out = np.zeros(len(states), dtype=bool)
+        if not len(states):
+            return out
+        car, cand = self.tree.query(shapely.polygons(np.array([footprint(s, self.car) for s in states])))
+        for i in np.unique(car):
+            center, axes, half = self.body_box(states[i], (origins[i], rotations[i]))
+            out[i] = box_triangle_overlap(center, axes, half, self.triangles[cand[car == i]]).any()
+        return out
+
     def hits_agents(self, state: CarState, disks: np.ndarray | None) -> bool:
         """Does the footprint touch any agent disk (K, 3: x, y, radius)?"""
         if disks is None or len(disks) == 0:
@@ -101,3 +118,10 @@ class CollisionChecker:
     def in_water(self, state: CarState) -> bool:
         """Is any wheel over water (a hazard, not a deck)?"""
         return bool(self.scene.world.in_hazard(wheel_points(state, self.car)).any())
+
+    def in_water_many(self, states: Sequence[CarState]) -> np.ndarray:
+        """(N,) `in_water` of many cars, their wheels tested in one call."""
+        if not len(states):
+            return np.zeros(0, dtype=bool)
+        wheels = np.concatenate([wheel_points(s, self.car) for s in states])
+        return self.scene.world.in_hazard(wheels).reshape(len(states), -1).any(axis=1)

@@ -150,7 +150,8 @@ class Sim3D:
 def observe_many(sims: Sequence[Sim3D], sense: Sequence[bool] | None = None) -> list[Step3D]:
     """`sim.observe()` for each of many forks of one Sim3D, their chassis placed in one
     pass (`chassis_frames`), their LiDARs cast together (`capture_many`), their clouds
-    converted and their labels drawn in one pass each. Step i equals `sims[i].observe()`.
+    converted, their labels drawn and their collisions checked in one pass each. Step i
+    equals `sims[i].observe()`.
 
     `sense[i]` False: car i's LiDAR is not simulated (for a method that never reads the
     scan, such as the waypoint baseline): its scan is all NaN (REP-117: no reading), its
@@ -179,11 +180,13 @@ def observe_many(sims: Sequence[Sim3D], sense: Sequence[bool] | None = None) -> 
         for i, cloud in zip(sensed, captured):
             clouds[i] = cloud
     behaviours = sims[0].labeller(np.array([[st.x, st.y] for st in states]), np.array([st.yaw for st in states]))
+    collision = sims[0].collision  # the forks share it
+    contact = collision.obstacle_contacts(states, (origins, rotations))
+    water = collision.in_water_many(states)
     out = []
-    for k, (s, st, d, scan, cloud, b) in enumerate(zip(sims, states, disks, scans, clouds, behaviours)):
-        frame = (origins[k], rotations[k])
-        collided = s.collision.obstacle_hits(st, frame).size > 0 or s.collision.hits_agents(st, d)
-        out.append(Step3D(scan, cloud, int(b), bool(collided), s.collision.in_water(st), st, st.velocity(cfg.car), s.t))
+    for s, st, d, scan, cloud, b, hit, wet in zip(sims, states, disks, scans, clouds, behaviours, contact, water):
+        collided = hit or collision.hits_agents(st, d)
+        out.append(Step3D(scan, cloud, int(b), bool(collided), bool(wet), st, st.velocity(cfg.car), s.t))
     return out
 
 
