@@ -460,13 +460,18 @@ def _clouds(lidars: Sequence[Lidar3D], origins: Sequence[np.ndarray], dirs_s: Se
     t, kinds = t[keep], kinds[keep]
     if cfg.range_noise > 0:
         t = t + np.concatenate([lid.rng.normal(0.0, cfg.range_noise, size=m) for lid, m in zip(lidars, kept)])
-    points = np.concatenate(dirs_s)[keep] * t[:, None]
+    # Forks share one fixed pattern: each kept return's ray is its index modulo the pattern's
+    # length, read from the pattern instead of from every car's copy of it.
+    shared = len(dirs_s[0]) > 0 and all(d is dirs_s[0] for d in dirs_s)
+    ray = np.flatnonzero(keep) % len(dirs_s[0]) if shared else None
+    points = (dirs_s[0][ray] if shared else np.concatenate(dirs_s)[keep]) * t[:, None]
     splits = np.cumsum(kept)[:-1]
     layout = (lidars[0].spec, cfg)
     known = all(lid._bearing is not None and d is lid._fixed for lid, d in zip(lidars, dirs_s))
     if not known:
         return [Cloud(p, k) for p, k in zip(np.split(points, splits), np.split(kinds, splits))]
-    bearing = np.concatenate([lid._bearing for lid in lidars])[keep]
+    bearings = [lid._bearing for lid in lidars]
+    bearing = bearings[0][ray] if shared and all(b is bearings[0] for b in bearings) else np.concatenate(bearings)[keep]
     behind = t <= 0  # noise carried a return nearer than 5 cm through the sensor: its own bearing
     if behind.any():
         bearing[behind] = np.arctan2(points[behind, 1], points[behind, 0])
