@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 from semnav.errors import ConfigError
 from semnav.nav.method import Method
-from semnav.nav.safety import SafetyConfig
+from semnav.nav.safety import MovingConfig, SafetyConfig
 from semnav.sim.car import CarConfig
 
 if TYPE_CHECKING:
@@ -106,7 +106,7 @@ def method_configs(robot: str = "disk") -> dict[str, Any]:
 def car_safety(car: CarConfig) -> SafetyConfig:
     """The navigator's safety filter for a car: the swept-arc filter of `semnav.nav.safety`
     for its box, steering and controller, at its control period."""
-    return SafetyConfig(car=car, dt=car.dt)
+    return SafetyConfig(car=car, dt=car.dt, moving=MovingConfig())
 
 
 def semantic_car_navigator() -> Method:

@@ -159,7 +159,9 @@ def run_fleet(fleet: Fleet, omap: OverheadMap, missions: Sequence[Mission], meth
         accel[:] = 0.0
         going = np.flatnonzero(active & ~ending)
         observations = [Observation(frame.scan[i].copy(), frame.velocity[i].copy(), float(frame.pose[i, 2]), t,
-                                    frame.pose[i].copy() if methods[i].uses_true_pose else None) for i in going]
+                                    frame.pose[i].copy() if methods[i].uses_true_pose else None,
+                                    None if frame.safety_scan is None else frame.safety_scan[i].copy())
+                        for i in going]
         if act_batch is not None and len(going):
             accel[going] = act_batch([methods[i] for i in going], observations)
         else:

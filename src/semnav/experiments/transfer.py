@@ -68,8 +68,7 @@ CAR_MISSIONS = MissionConfig(start_clearance=CAR_START_CLEARANCE)
 # speed clip included (the car could do 2.5 m/s: at that speed it was carried through the
 # turns the disk's policies start late; validation missions, mission seed 1, long: suburban
 # at rotation 15 5/10 -> 8/10, urban at skew 30 5/10 -> 8/10; rural short 7/10 -> 8/10).
-TRANSFER_SIM = Sim3DConfig(lidar=LidarConfig(scan_rays_only=True),
-                           controller=ControllerConfig(speed_limit=RobotConfig().speed_max))
+TRANSFER_SIM = Sim3DConfig(controller=ControllerConfig(speed_limit=RobotConfig().speed_max), safety_scan=True)
 
 # condition -> (town, clutter) of semnav.experiments.conditions
 CONDITIONS: dict[str, tuple[str, str]] = {

@@ -14,6 +14,7 @@ ground truth, never by the method's claim.
 | yaw               | ()     | rad   | every method (world frame, compass/odometry)        |
 | t                 | ()     | s     | every method (time since the mission started)       |
 | pose              | (3,)   | m,rad | only methods with `uses_true_pose = True` (baseline) |
+| safety_scan       | (n,)   | m     | every method, where the sensor gives a denser scan for the safety filter (the 3D car: 180 bins of 2 deg), else None |
 
 The runner fills `pose` only for a method that declares `uses_true_pose`, so the semantic
 method cannot read its metric position by accident. A method may declare `uses_scan =
@@ -51,6 +52,7 @@ class Observation:
     yaw: float
     t: float
     pose: np.ndarray | None = None
+    safety_scan: np.ndarray | None = None
 
 
 @runtime_checkable

@@ -17,7 +17,8 @@ config:
 4. the policy of the active pair's landmark (the goal's, else the start's) asked for an
    acceleration from (scan, velocity, yaw, C_t, C_s, C_g, bearing), capped by the LiDAR
    braking filter (`semnav.nav.safety`) so that the robot can always stop short of what
-   the scan shows;
+   the scan shows (a denser safety scan where the sensor gives one, and, for a car, the
+   returns that move told apart: `semnav.nav.safety.MovingReturns`);
 5. `watchdogs`: stuck (no progress for `stuck_time`) or lost (in a behaviour that is
    neither C_s, C_g nor adjacent to them for `lost_time`) fail the mission
    (`WatchdogConfig`).
@@ -39,13 +40,14 @@ from semnav.maps.plan import Plan
 from semnav.nav.cursor import CONFIRMING, CursorConfig, Phase, PlanCursor, SettleConfig
 from semnav.nav.geometry import wall_beside
 from semnav.nav.method import Observation, Status
-from semnav.nav.safety import SafetyConfig, safe_accelerations
+from semnav.nav.safety import MovingReturns, SafetyConfig, safe_accelerations
 from semnav.nav.smoothing import LabelSmoother, SmoothingConfig, TravelAverage
 from semnav.nav.steering import FacadeConfig, Steering, SteeringConfig, facade_guard
 from semnav.nav.watchdogs import LostWatchdog, StuckWatchdog, WatchdogConfig
 from semnav.perception.labelmap import UNKNOWN
 from semnav.policy.tasks import CONNECTOR_POLICY, LANDMARKS
 from semnav.sensors.scan import ScanSpec
+from semnav.sim.car import TrackingController
 from semnav.vocabulary import BEHAVIOUR_ID, LANDMARK_OF
 
 
@@ -133,9 +135,15 @@ class SemanticNavigator:
         # rad, the way along the wall in the plan's sense on the last step the steering was
         # asked for a bearing (None: no wall to guard); the guard reads it while running.
         self._wall_tangent: float | None = None
+        self._movers: MovingReturns | None = None  # made on the first step, for the safety scan's layout
+        # A car's tracking controller, replayed on the commands given (`TrackingController.aim`),
+        # so that the safety filter knows the velocity the car is steering toward.
+        safety = cfg.safety
+        self._controller = None if safety is None or safety.car is None else TrackingController(safety.car,
+                                                                                               safety.controller)
 
     def act(self, observation: Observation) -> np.ndarray:
-        accel, _ = self.step(observation.scan, observation.yaw, observation.velocity)
+        accel, _ = self.step(observation.scan, observation.yaw, observation.velocity, observation.safety_scan)
         return accel
 
     @property
@@ -150,22 +158,26 @@ class SemanticNavigator:
                                      "transitions": [(round(t, 1), b, g) for t, b, g in self.cursor.history]}
 
     # --- the robot-facing seam -----------------------------------------------------------
-    def step(self, scan: np.ndarray, yaw: float, velocity: np.ndarray) -> tuple[np.ndarray, NavigatorState]:
+    def step(self, scan: np.ndarray, yaw: float, velocity: np.ndarray,
+             safety_scan: np.ndarray | None = None) -> tuple[np.ndarray, NavigatorState]:
         """One control step: the world-frame acceleration (2,) and the navigator's state.
-        The command is finite and within `max_accel` for any input: a scan of the wrong
-        length, or a non-finite yaw or velocity, is a fault (status failed, with the
-        reason) and the command brakes, or is zero when the velocity itself is unknown."""
-        return self._batch([self], [scan], [velocity], [yaw])[0], self._state
+        `safety_scan`: a denser scan (n,) of the same sensor, beam 0 on the scan's, that
+        the safety filter reads instead of `scan` (None: the filter reads `scan`).
+        The command is finite and within `max_accel` for any input: a scan or safety scan
+        of the wrong shape, or a non-finite yaw or velocity, is a fault (status failed, with
+        the reason) and the command brakes, or is zero when the velocity itself is unknown."""
+        return self._batch([self], [scan], [velocity], [yaw], [safety_scan])[0], self._state
 
     @staticmethod
     def act_batch(navigators: list["SemanticNavigator"], observations: list[Observation]) -> np.ndarray:
         """`act` for many navigators at once: one classifier call for all scans and one
         policy call per landmark, so a batch of missions costs little more than one."""
         return SemanticNavigator._batch(navigators, [o.scan for o in observations],
-                                        [o.velocity for o in observations], [o.yaw for o in observations])
+                                        [o.velocity for o in observations], [o.yaw for o in observations],
+                                        [o.safety_scan for o in observations])
 
     @staticmethod
-    def _batch(navigators, scans, velocities, yaws) -> np.ndarray:
+    def _batch(navigators, scans, velocities, yaws, safety_scans) -> np.ndarray:
         """Each scan through its navigator's scan contract (the same ranges and validity
         mask go to the cursor, the policy and the safety filter, and to the classifier with
         its own reading of the lost beams); faults set aside; then one classifier call per
@@ -175,6 +187,7 @@ class SemanticNavigator:
         valid = np.ones(ranges.shape, dtype=bool)  # the beams with a reading (ScanSpec.contract)
         views = np.zeros_like(ranges)  # what a one-channel classifier reads: lost beams take the farther neighbour
         velocity, yaw = np.zeros((n, 2)), np.zeros(n)
+        dense: list[tuple[np.ndarray, np.ndarray] | None] = [None] * n  # contracted safety scans and masks
         fault = [""] * n
         for k, nav in enumerate(navigators):
             v = np.asarray(velocities[k], dtype=np.float64).reshape(-1)
@@ -183,6 +196,15 @@ class SemanticNavigator:
                 views[k] = ranges[k] if valid[k].all() else nav.spec.contract(scans[k], fill="farther")[0]
             except ValueError:
                 fault[k] = f"scan has shape {np.shape(scans[k])}; expected ({nav.spec.n_beams},)"
+            if safety_scans[k] is not None:
+                shape = np.shape(safety_scans[k])
+                if len(shape) != 1 or shape[0] < nav.spec.n_beams:
+                    fault[k] = f"safety scan has shape {shape}; expected (n,) with n >= {nav.spec.n_beams}"
+                else:
+                    try:
+                        dense[k] = _safety_spec(nav.spec, shape[0]).contract(safety_scans[k])
+                    except ValueError:
+                        fault[k] = "safety scan is not a list of numbers"
             if v.shape != (2,) or not np.isfinite(v).all():
                 fault[k] = "odometry fault: the velocity is not two finite numbers"
             elif not np.isfinite(yaw_k := float(np.asarray(yaws[k], dtype=np.float64).reshape(-1)[0])):
@@ -210,10 +232,14 @@ class SemanticNavigator:
             label, conf = np.atleast_1d(pred.label), np.atleast_1d(pred.confidence)
             for j, k in enumerate(members):
                 labels[k], confidence[k] = str(label[j]), float(conf[j])
+        moving: list[np.ndarray | None] = [None] * n
+        for k in healthy:
+            moving[k] = navigators[k]._moving_returns(ranges[k], valid[k], dense[k], velocity[k], yaw[k])
         if healthy:
             accel[healthy] = SemanticNavigator._accelerations(
                 [navigators[k] for k in healthy], ranges[healthy], velocity[healthy], yaw[healthy],
-                [labels[k] for k in healthy], [confidence[k] for k in healthy])
+                [labels[k] for k in healthy], [confidence[k] for k in healthy],
+                [dense[k] for k in healthy], [moving[k] for k in healthy])
         for k in range(n):
             nav = navigators[k]
             if fault[k]:
@@ -221,6 +247,10 @@ class SemanticNavigator:
                 accel[k] = -nav.config.stop_gain * velocity[k]
             limit = nav.config.max_accel
             accel[k] = np.clip(np.nan_to_num(accel[k], nan=0.0, posinf=limit, neginf=-limit), -limit, limit)
+            if nav._controller is not None:
+                desired = nav._controller.aim(accel[k], velocity[k])
+                if np.linalg.norm(desired) >= nav._controller.cfg.stop_speed:
+                    nav._controller.shift_gear(desired, yaw[k])
         return accel
 
     def _fail(self, reason: str) -> None:
@@ -230,12 +260,27 @@ class SemanticNavigator:
         self.cursor.fail(reason)
         self._state = self._report(self.labels.known, UNKNOWN, 0.0, self.cursor.active_index, "")
 
+    def _moving_returns(self, ranges: np.ndarray, valid: np.ndarray, dense: tuple[np.ndarray, np.ndarray] | None,
+                        velocity: np.ndarray, yaw: float) -> np.ndarray | None:
+        """The returns of the scan the safety filter reads (the safety scan, else the scan)
+        that move, where the filter tells them apart (`SafetyConfig.moving`), else None."""
+        safety = self.config.safety
+        if safety is None or safety.moving is None:
+            return None
+        seen, mask = dense if dense is not None else (ranges, valid)
+        if self._movers is None or self._movers.spec.n_beams != len(seen):
+            self._movers = MovingReturns(_safety_spec(self.spec, len(seen)), safety.moving, self.dt)
+        return self._movers.update(seen, mask, velocity, yaw)
+
     @staticmethod
-    def _accelerations(navigators, scans, velocity, yaw, labels, confidence) -> np.ndarray:
-        """Commands from contracted `scans` (N, n_beams) and finite velocity and yaw."""
+    def _accelerations(navigators, scans, velocity, yaw, labels, confidence, dense, moving) -> np.ndarray:
+        """Commands from contracted `scans` (N, n_beams) and finite velocity and yaw;
+        `dense[k]`: robot k's contracted safety scan and mask, or None; `moving[k]`: which
+        of the filter's returns move, or None."""
         accel = np.zeros((len(navigators), 2))
         asks: dict[int, tuple[object, list[int], list[tuple[int, int, int, float]]]] = {}
-        filtered: dict[tuple[int, int], list[int]] = {}  # driven robots by (safety config, scan layout)
+        # driven robots by (safety config, scan layout, safety scan length: 0 for none)
+        filtered: dict[tuple[int, int, int], list[int]] = {}
         for k, nav in enumerate(navigators):
             request = nav._advance(labels[k], confidence[k], velocity[k], scans[k], yaw[k])
             if request is None:
@@ -246,7 +291,8 @@ class SemanticNavigator:
             entry[1].append(k)
             entry[2].append(request)
             if nav.config.safety is not None:
-                filtered.setdefault((id(nav.config.safety), id(nav.spec)), []).append(k)
+                layout = 0 if dense[k] is None else len(dense[k][0])
+                filtered.setdefault((id(nav.config.safety), id(nav.spec), layout), []).append(k)
         for policy, members, requests in asks.values():
             cur, start, goal, bearing = (np.array(col) for col in zip(*requests))
             accel[members] = policy.act(scans[members], velocity[members], yaw[members], cur, start, goal, bearing)
@@ -255,10 +301,16 @@ class SemanticNavigator:
             if nav.config.facade.guard and nav.status is Status.RUNNING and nav._wall_tangent is not None:
                 turn = facade_guard(velocity[k], nav._wall_tangent, nav.config.facade.turn_accel)
                 accel[k] = accel[k] if turn is None else turn
-        for members in filtered.values():
+        for (_, _, layout), members in filtered.items():
             nav = navigators[members[0]]
-            accel[members] = safe_accelerations(scans[members], yaw[members], velocity[members], accel[members],
-                                                nav.spec, nav.config.safety)
+            seen = scans[members] if layout == 0 else np.array([dense[k][0] for k in members])
+            movers = None if moving[members[0]] is None else np.array([moving[k] for k in members])
+            spec = nav.spec if layout == 0 else _safety_spec(nav.spec, layout)
+            controllers = [navigators[k]._controller for k in members]
+            aim = None if controllers[0] is None else (np.array([c.desired for c in controllers]),
+                                                       np.array([c.reversing for c in controllers]))
+            accel[members] = safe_accelerations(seen, yaw[members], velocity[members], accel[members], spec,
+                                                nav.config.safety, movers, aim)
         return accel
 
     def _advance(self, label: str, confidence: float, velocity: np.ndarray, ranges: np.ndarray,
@@ -304,6 +356,14 @@ class SemanticNavigator:
 
 
 @lru_cache(maxsize=1)
+@lru_cache(maxsize=8)
+def _safety_spec(spec: ScanSpec, n_beams: int) -> ScanSpec:
+    """The layout of a safety scan of `n_beams` from the sensor of `spec`: beam 0 on its beam 0."""
+    if n_beams == spec.n_beams:
+        return spec
+    return ScanSpec(n_beams=n_beams, range_max=spec.range_max, angle_min=spec.angle_min)
+
+
 def default_models():
     """(classifier, {landmark: policy}): the shipped perception model and disk policies."""
     import torch

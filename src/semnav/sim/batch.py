@@ -22,7 +22,7 @@ from semnav.sim.car import CarConfig, CarFleet, ControllerConfig
 from semnav.sim.dynamics import RobotConfig, step_double_integrator
 from semnav.sim.fleet import FleetFrame
 from semnav.sim.labeller import GroundTruthLabeller
-from semnav.world.clutter import DynamicAgents
+from semnav.world.clutter import DynamicAgents, closing_on
 from semnav.world.model import World
 
 
@@ -146,7 +146,7 @@ class BatchSim:
             mine = self.world_of[idx] == k
             disks = self.dynamic[k].disks(self.t) if self.dynamic[k] is not None else None
             if self.fleet is None:
-                hit, wet = self._disk_contacts(k, self.pos[idx[mine]], disks)
+                hit, wet = self._disk_contacts(k, idx[mine], disks)
             else:
                 hit, wet = self._car_contacts(k, idx[mine], disks)
             out[mine] = hit | wet
@@ -169,22 +169,26 @@ class BatchSim:
             scan[idx] = self.casters[k].scan(p, self.yaw[idx], disks)
             behaviour[idx] = self.labellers[k](p, self.yaw[idx])
             if self.fleet is None:
-                collided[idx], hazard[idx] = self._disk_contacts(k, p, disks)
+                collided[idx], hazard[idx] = self._disk_contacts(k, idx, disks)
             else:
                 collided[idx], hazard[idx] = self._car_contacts(k, idx, disks)
         return SimStep(scan, behaviour, collided, hazard)
 
-    def _disk_contacts(self, k: int, p: np.ndarray, disks: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    def _disk_contacts(self, k: int, idx: np.ndarray, disks: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The disk within its radius of a wall or of a moving agent it closes on (see
+        `semnav.world.clutter.closing_on`), or over water."""
+        p = self.pos[idx]
         hit = self.casters[k].min_distance(p) < self.robot.radius
         if disks is not None and len(disks):
-            gap = np.linalg.norm(p[:, None, :] - disks[None, :, :2], axis=2) - disks[None, :, 2]
-            hit |= (gap < self.robot.radius).any(axis=1)
+            offsets = disks[None, :, :2] - p[:, None, :]
+            gap = np.linalg.norm(offsets, axis=2) - disks[None, :, 2]
+            hit |= ((gap < self.robot.radius) & closing_on(self.vel[idx], offsets)).any(axis=1)
         return hit, self.worlds[k].in_hazard(p, self.robot.radius)
 
     def _car_contacts(self, k: int, idx: np.ndarray, disks: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         """The rectangle footprint: its edge within OUTLINE_SPACING / 2 of a wall (so no
-        wall crosses it unseen), a moving agent's disk overlapping the box, or an edge
-        point over water."""
+        wall crosses it unseen), a moving agent's disk overlapping the box that the car
+        closes on (`semnav.world.clutter.closing_on`), or an edge point over water."""
         edge = self.fleet.outline(OUTLINE_SPACING)[idx]  # (K, P, 2)
         flat = edge.reshape(-1, 2)
         hit = (self.casters[k].min_distance(flat) < OUTLINE_SPACING / 2).reshape(edge.shape[:2]).any(axis=1)
@@ -195,6 +199,6 @@ class BatchSim:
             car = self.fleet.car
             outside = np.hypot(np.maximum(np.abs(along) - car.length / 2, 0.0),
                                 np.maximum(np.abs(across) - car.width / 2, 0.0))  # 0 inside the box
-            hit |= (outside < disks[None, :, 2]).any(axis=1)
+            hit |= ((outside < disks[None, :, 2]) & closing_on(self.vel[idx], d)).any(axis=1)
         wet = self.worlds[k].in_hazard(flat).reshape(edge.shape[:2]).any(axis=1)
         return hit, wet

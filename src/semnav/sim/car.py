@@ -152,8 +152,13 @@ class TrackingController:
 
     def command(self, accel: np.ndarray, state: CarState) -> tuple[float, float]:
         """(steering angle rad, longitudinal acceleration m/s^2) for world-frame `accel`."""
+        return self.track(self.aim(accel, state.velocity(self.car)), state)
+
+    def aim(self, accel: np.ndarray, measured: np.ndarray) -> np.ndarray:
+        """The desired velocity (2,) after world-frame `accel`, the car moving at `measured`
+        (2,) m/s: what `command` steers toward (a safety filter upstream replays this to
+        know what its commands will make the car do)."""
         a = np.clip(np.nan_to_num(np.asarray(accel, float).reshape(2)), -self.cfg.accel_max, self.cfg.accel_max)
-        measured = state.velocity(self.car)
         desired = self.desired + a * self.car.dt
         speed = float(np.linalg.norm(desired))
         top = self.cfg.desired_speed_max(self.car)
@@ -165,20 +170,15 @@ class TrackingController:
         if np.linalg.norm(lead) > self.cfg.max_lead and np.linalg.norm(desired) > np.linalg.norm(measured):
             desired = measured + lead * (self.cfg.max_lead / np.linalg.norm(lead))
         self.desired = desired
-        return self.track(desired, state)
+        return desired
 
     def track(self, desired: np.ndarray, state: CarState) -> tuple[float, float]:
         """Steering and acceleration that bring the car's velocity toward `desired` (2,)."""
         speed = float(np.linalg.norm(desired))
         if speed < self.cfg.stop_speed:
             return state.steer, self._longitudinal(0.0, state.speed)
-        error = math.atan2(desired[1], desired[0]) - state.yaw
-        error = (error + math.pi) % (2 * math.pi) - math.pi
+        error = self.shift_gear(desired, state.yaw)
         cos_e = math.cos(error)
-        if self.reversing and cos_e > self.cfg.forward_above:
-            self.reversing = False
-        elif not self.reversing and cos_e < self.cfg.reverse_below:
-            self.reversing = True
         lookahead = max(self.cfg.lookahead_min, self.cfg.lookahead_time * abs(state.speed))
         if self.reversing:
             # A K-turn: back up with the wheels turned the other way, which swings the
@@ -191,6 +191,18 @@ class TrackingController:
             # heading this way can deliver, but never below a crawl that lets it turn.
             target = speed * max(cos_e, 0.25)
         return float(np.clip(steer, -self.car.max_steer, self.car.max_steer)), self._longitudinal(target, state.speed)
+
+    def shift_gear(self, desired: np.ndarray, yaw: float) -> float:
+        """Forward or reverse toward `desired` (2,) m/s (a desired speed of at least
+        `stop_speed`), with hysteresis, for a car heading `yaw`; returns the heading error (rad)."""
+        error = math.atan2(desired[1], desired[0]) - yaw
+        error = (error + math.pi) % (2 * math.pi) - math.pi
+        cos_e = math.cos(error)
+        if self.reversing and cos_e > self.cfg.forward_above:
+            self.reversing = False
+        elif not self.reversing and cos_e < self.cfg.reverse_below:
+            self.reversing = True
+        return error
 
     def _longitudinal(self, target: float, speed: float) -> float:
         """m/s^2 toward the target speed: the brake gain where that means slowing down."""

@@ -13,6 +13,7 @@ from one `Sim3D`) both satisfy `Fleet`, so that one runner
 | behaviour   | (N,)        | id      | ground-truth vocabulary id at the robot              |
 | collided    | (N,)        | bool    | footprint touched an obstacle or a moving agent      |
 | in_hazard   | (N,)        | bool    | footprint (the car: a wheel) over water              |
+| safety_scan | (N, n_bins) or None | m | a denser scan for the safety filter, where the simulator gives one |
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ class FleetFrame:
     behaviour: np.ndarray
     collided: np.ndarray
     in_hazard: np.ndarray
+    safety_scan: np.ndarray | None = None
 
 
 @runtime_checkable

@@ -23,6 +23,7 @@ import shapely
 from semnav.sim3d.scene import Scene3D
 from semnav.sim.car import CarConfig, CarState, footprint, wheel_points
 from semnav.sim3d.chassis import chassis_frame
+from semnav.world.clutter import closing_on
 
 
 def box_triangle_overlap(center: np.ndarray, axes: np.ndarray, half: np.ndarray,
@@ -88,7 +89,8 @@ class CollisionChecker:
         return cand[box_triangle_overlap(center, axes, half, self.triangles[cand])]
 
     def hits_agents(self, state: CarState, disks: np.ndarray | None) -> bool:
-        """Does the footprint touch any agent disk (K, 3: x, y, radius)?"""
+        """Does the footprint touch any agent disk (K, 3: x, y, radius) that the car closes
+        on? (Standing, or backing away, it is walked into: `semnav.world.clutter.closing_on`.)"""
         if disks is None or len(disks) == 0:
             return False
         c, s = np.cos(state.yaw), np.sin(state.yaw)
@@ -96,7 +98,8 @@ class CollisionChecker:
         local = np.column_stack([d @ (c, s), d @ (-s, c)])
         half = np.array([self.car.length / 2, self.car.width / 2])
         nearest = np.clip(local, -half, half)
-        return bool(np.any(np.linalg.norm(local - nearest, axis=1) < disks[:, 2]))
+        touching = np.linalg.norm(local - nearest, axis=1) < disks[:, 2]
+        return bool(np.any(touching & closing_on(state.velocity(self.car)[None, :], d[None])[0]))
 
     def in_water(self, state: CarState) -> bool:
         """Is any wheel over water (a hazard, not a deck)?"""

@@ -420,13 +420,31 @@ def capture_many(lidars: Sequence["Lidar3D"], positions: Sequence[np.ndarray], r
 def clouds_to_scans(clouds: Sequence[Cloud | np.ndarray], spec: ScanSpec, cfg: LidarConfig) -> np.ndarray:
     """Scans (n_clouds, n_beams) float32 of many sensor-frame clouds in one pass (each with
     its own ground estimate); row i equals `cloud_to_scan(clouds[i], spec, cfg)`."""
+    return clouds_to_scans_and_bins(clouds, spec, cfg)[0]
+
+
+def safety_spec(spec: ScanSpec, cfg: LidarConfig) -> ScanSpec:
+    """The layout of the safety scan of `clouds_to_scans_and_bins`: the conversion's fine
+    bins (`LidarConfig.beam_conversion`), 2 deg each by default, beam 0 on `spec`'s."""
+    k = cfg.beam_stride(spec)
+    return ScanSpec(n_beams=spec.n_beams * k, range_max=spec.range_max, angle_min=spec.angle_min)
+
+
+def clouds_to_scans_and_bins(clouds: Sequence[Cloud | np.ndarray], spec: ScanSpec,
+                             cfg: LidarConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(scans (n_clouds, n_beams), safety scans (n_clouds, n_bins)) float32 of many clouds
+    in one pass. A scan beam is the nearest in-band return within its window; a safety
+    scan bin the nearest over its whole bin (`safety_spec`), so that, from a frame of every
+    ray, nothing in the band between two beams of the scan goes unseen. (From a frame of
+    `scan_rays_only`, the bins between the beams' windows are empty: read as free.)"""
     points = [c.points if isinstance(c, Cloud) else np.asarray(c) for c in clouds]
+    fine = safety_spec(spec, cfg)
     if not points:
-        return np.zeros((0, spec.n_beams), np.float32)
+        return np.zeros((0, spec.n_beams), np.float32), np.zeros((0, fine.n_beams), np.float32)
     conv, k = cfg.beam_conversion(spec)
     cloud = np.repeat(np.arange(len(points)), [len(p) for p in points])
     ranges = pointclouds_to_ranges(np.concatenate(points), cloud, len(points), conv)
-    return spec.sanitize(ranges[:, ::k]).astype(np.float32)
+    return spec.sanitize(ranges[:, ::k]).astype(np.float32), fine.sanitize(ranges).astype(np.float32)
 
 
 def rays_per_frame(cfg: LidarConfig) -> int:

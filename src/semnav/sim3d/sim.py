@@ -3,6 +3,7 @@
 | observation | shape | unit | meaning                                                     |
 |-------------|-------|------|-------------------------------------------------------------|
 | scan        | (36,) | m    | ScanSpec scan made from the point cloud (pointcloud_to_laserscan) |
+| safety_scan | (180,)| m    | with `Sim3DConfig.safety_scan`: every ray's nearest in-band return per 2 deg bin |
 | velocity    | (2,)  | m/s  | world-frame velocity of the car's centre                    |
 | yaw         | ()    | rad  | body heading, world frame                                    |
 
@@ -34,7 +35,7 @@ from semnav.sim.car import CarConfig, CarState, ControllerConfig, TrackingContro
 from semnav.sim.fleet import FleetFrame
 from semnav.sim.labeller import GroundTruthLabeller
 from semnav.sim3d.collision import CollisionChecker
-from semnav.sim3d.lidar import Cloud, Lidar3D, LidarConfig, capture_many, cloud_to_scan, clouds_to_scans
+from semnav.sim3d.lidar import Cloud, Lidar3D, LidarConfig, capture_many, clouds_to_scans_and_bins, safety_spec
 from semnav.sim3d.scene import Scene3D, SceneConfig, build_scene
 from semnav.sim3d.chassis import chassis_frame, chassis_frames
 from semnav.world.clutter import DynamicAgents
@@ -55,10 +56,19 @@ class Sim3DConfig:
     lidar: LidarConfig = field(default_factory=LidarConfig)
     spec: ScanSpec = field(default_factory=ScanSpec)
     backend: str = "embree"  # ray casting library: embree (default), open3d, numpy (reference)
+    # Also give the dense scan a safety filter needs (`lidar.safety_spec`): the 36-beam scan
+    # samples 4 deg in every 10, and a 0.6 m box between two beams stays unseen until it is
+    # about 3 m away, nearer than a car at 2 m/s can stop. Needs every ray cast.
+    safety_scan: bool = False
+
+    def __post_init__(self) -> None:
+        if self.safety_scan and self.lidar.scan_rays_only:
+            raise ConfigError("Sim3DConfig.safety_scan needs every ray: set LidarConfig.scan_rays_only=False")
 
     def to_dict(self) -> dict:
         return {"scene": self.scene.to_dict(), "car": self.car.to_dict(), "controller": vars(self.controller),
-                "lidar": self.lidar.to_dict(), "spec": self.spec.to_dict(), "backend": self.backend}
+                "lidar": self.lidar.to_dict(), "spec": self.spec.to_dict(), "backend": self.backend,
+                "safety_scan": self.safety_scan}
 
 
 @dataclass
@@ -73,6 +83,7 @@ class Step3D:
     state: CarState
     velocity: np.ndarray  # (2,) m/s world frame
     t: float  # s since reset
+    safety_scan: np.ndarray | None = None  # (n_bins,) float32 m, with Sim3DConfig.safety_scan
 
 
 def agent_cylinders(disks: np.ndarray, scene: Scene3D) -> np.ndarray:
@@ -132,12 +143,13 @@ class Sim3D:
         disks = self.disks()
         position, rot = self.sensor_pose()
         cloud = self.lidar.capture(position, rot, agent_cylinders(disks, self.scene))
-        scan = cloud_to_scan(cloud, self.cfg.spec, self.cfg.lidar)
+        scans, bins = clouds_to_scans_and_bins([cloud], self.cfg.spec, self.cfg.lidar)
+        scan, safety = scans[0], (bins[0] if self.cfg.safety_scan else None)
         s = self.state
         behaviour = int(self.labeller(np.array([[s.x, s.y]]), np.array([s.yaw]))[0])
         collided = self.collision.obstacle_hits(s).size > 0 or self.collision.hits_agents(s, disks)
         return Step3D(scan, cloud, behaviour, bool(collided), self.collision.in_water(s), s,
-                      s.velocity(self.cfg.car), self.t)
+                      s.velocity(self.cfg.car), self.t, safety)
 
     def step(self, accel: np.ndarray) -> Step3D:
         """Apply one world-frame acceleration command for one control period."""
@@ -172,10 +184,11 @@ def observe_many(sims: Sequence[Sim3D], sense: Sequence[bool] | None = None) -> 
     sensed = [i for i, v in enumerate(sense) if v]
     clouds = [Cloud(np.zeros((0, 3)), np.zeros(0, np.int64))] * len(sims)
     scans = np.full((len(sims), cfg.spec.n_beams), np.nan, np.float32)
+    safety = np.full((len(sims), safety_spec(cfg.spec, cfg.lidar).n_beams), np.nan, np.float32)
     if sensed:
         captured = capture_many([sims[i].lidar for i in sensed], sensors[sensed], rotations[sensed],
                                 [agent_cylinders(disks[i], scene) for i in sensed])
-        scans[sensed] = clouds_to_scans(captured, cfg.spec, cfg.lidar)
+        scans[sensed], safety[sensed] = clouds_to_scans_and_bins(captured, cfg.spec, cfg.lidar)
         for i, cloud in zip(sensed, captured):
             clouds[i] = cloud
     behaviours = sims[0].labeller(np.array([[st.x, st.y] for st in states]), np.array([st.yaw for st in states]))
@@ -183,7 +196,8 @@ def observe_many(sims: Sequence[Sim3D], sense: Sequence[bool] | None = None) -> 
     for k, (s, st, d, scan, cloud, b) in enumerate(zip(sims, states, disks, scans, clouds, behaviours)):
         frame = (origins[k], rotations[k])
         collided = s.collision.obstacle_hits(st, frame).size > 0 or s.collision.hits_agents(st, d)
-        out.append(Step3D(scan, cloud, int(b), bool(collided), s.collision.in_water(st), st, st.velocity(cfg.car), s.t))
+        out.append(Step3D(scan, cloud, int(b), bool(collided), s.collision.in_water(st), st, st.velocity(cfg.car), s.t,
+                          safety[k] if cfg.safety_scan else None))
     return out
 
 
@@ -230,4 +244,5 @@ class Sim3DFleet:
         return FleetFrame(np.array([(st.state.x, st.state.y, st.state.yaw) for st in steps]),
                           np.array([st.velocity for st in steps]), np.array([st.scan for st in steps]),
                           np.array([st.behaviour for st in steps]), np.array([st.collided for st in steps]),
-                          np.array([st.in_water for st in steps]))
+                          np.array([st.in_water for st in steps]),
+                          np.array([st.safety_scan for st in steps]) if self.cars[0].cfg.safety_scan else None)

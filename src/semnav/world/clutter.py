@@ -15,6 +15,19 @@ from semnav.world.model import Obstacle, World
 CLUTTER_SIZE = (0.6, 1.5)  # m, side of a clutter box
 MAX_CLUTTER = 2000  # boxes: placing each checks the others, so 10^4 already takes minutes (issue 17)
 CLEAR_PASSAGE = 2.2  # m kept free either side of every road's centre line
+# m/s: a robot closing on an agent slower than this is not moving into it. The scripted
+# agents never yield, so one walks into a robot that stands or backs away from it; the
+# simulators count a contact with an agent as the robot's collision only while the robot
+# closes on it (`closing_on`), as nuPlan counts only at-fault collisions (not those of a
+# stopped ego, nor being run into from behind).
+STANDSTILL_SPEED = 0.1
+
+
+def closing_on(velocity: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """(N, K) bool: whether robot i, moving at `velocity[i]` (N, 2) m/s, closes on agent k
+    at `offsets[i, k]` (N, K, 2) m from its centre at STANDSTILL_SPEED or faster."""
+    distance = np.maximum(np.linalg.norm(offsets, axis=-1), 1e-9)
+    return np.einsum("nk,nak->na", velocity, offsets) / distance >= STANDSTILL_SPEED
 
 
 def with_static_clutter(world: World, count: int, seed: int) -> World:
