@@ -6,6 +6,8 @@ at an agent walking toward it stops without closing on it, which without the tes
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from semnav.errors import ConfigError
 from semnav.nav.safety import MovingConfig, MovingReturns, SafetyConfig, safe_accelerations
@@ -144,3 +146,37 @@ def test_closed_loop_a_car_meeting_an_agent_stands_when_the_agent_reaches_it():
     assert not collided and speed < STANDSTILL_SPEED, (collided, speed)
     collided, speed = drive_at_agent(None)
     assert collided and speed > 0.5, "with every return taken as static the same car drives into the agent"
+
+
+
+@pytest.fixture(scope="module")
+def car_mission():
+    from semnav.maps.missions import sample_missions
+    from semnav.maps.overhead import OverheadMap
+    from semnav.world.towns import make_town
+
+    world = make_town("suburban", 0)
+    return sample_missions(world, "short", 1, seed=3, omap=OverheadMap.from_world(world))[0]
+
+
+WEIRD = st.sampled_from([np.nan, np.inf, -np.inf, -1.0, 1e308, 0.0, 15.0, 16.0])
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(dense=st.lists(st.one_of(st.floats(0.0, 15.0), WEIRD), min_size=0, max_size=200),
+       speed=st.floats(-1.0, 2.5), steps=st.integers(1, 12))
+def test_any_safety_scan_gives_a_finite_bounded_command_and_a_wrong_shape_is_a_fault(car_mission, dense, speed,
+                                                                                   steps):
+    from semnav.experiments.methods import method_factory
+    from semnav.nav.method import Status
+
+    nav = method_factory("semantic", "car")()
+    nav.reset(None, car_mission.plan, car_mission.start[2])
+    scan = np.full(36, 8.0)
+    yaw = float(car_mission.start[2])
+    velocity = speed * np.array([np.cos(yaw), np.sin(yaw)])
+    for _ in range(steps):
+        accel, _ = nav.step(scan, yaw, velocity, np.array(dense))
+        assert np.isfinite(accel).all() and np.abs(accel).max() <= nav.config.max_accel
+    if len(dense) < 36:
+        assert nav.status is Status.FAILED and "safety scan" in nav.info["reason"]

@@ -92,5 +92,16 @@ def test_dynamic_agents_are_seen_and_collided_with():
     sim = BatchSim([world], np.zeros(1, dtype=np.int64), dynamic=[agents])
     step = sim.reset(np.array([[25.0, 0.0]]), np.array([0.0]))
     assert step.scan[0, 0] == pytest.approx(30.0 - 25.0 - 0.5)
+    # A contact with the agent is the robot's collision when it begins while the robot
+    # closes on the agent (the agents never yield: standing, or backing away, the robot
+    # is walked into), once: the agent then walks on through it.
+    for velocity, counted in [([0.5, 0.0], True), ([0.0, 0.0], False), ([-0.5, 0.0], False)]:
+        sim.reset(np.array([[25.0, 0.0]]), np.array([0.0]))
+        sim.pos[0], sim.vel[0] = [29.7, 0.0], velocity
+        assert sim.sense().collided[0] == counted
+        assert not sim.sense().collided[0], "an ongoing contact is not a new collision"
+    sim.reset(np.array([[25.0, 0.0]]), np.array([0.0]))
     sim.pos[0] = [29.7, 0.0]
-    assert sim.sense().collided[0]
+    sim.sense()  # walked into while standing ...
+    sim.vel[0] = [0.5, 0.0]
+    assert not sim.sense().collided[0]  # ... then moving on inside the agent: the same contact

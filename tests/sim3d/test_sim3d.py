@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+import shapely
+import shapely.affinity
 
 from semnav.errors import ConfigError
 from semnav.sensors.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
@@ -307,8 +309,11 @@ def test_collision_checker(building_scene, bridge_scene):
     # building west face at x = 80: the car's nose (centre + 1.9 m) reaches it between 77.9 and 78.3
     assert chk.obstacle_hits(CarState(77.9, 0.0, 0.0)).size == 0
     assert chk.obstacle_hits(CarState(78.3, 0.0, 0.0)).size > 0
-    assert chk.hits_agents(CarState(20.0, 0.0, 0.0), np.array([[22.1, 0.0, 0.3]]))
-    assert not chk.hits_agents(CarState(20.0, 0.0, 0.0), np.array([[22.3, 0.0, 0.3]]))
+    # An agent touching the nose counts while the car drives at it, not while it stands or backs away.
+    assert chk.hits_agents(CarState(20.0, 0.0, 0.0, speed=1.0), np.array([[22.1, 0.0, 0.3]]))
+    assert not chk.hits_agents(CarState(20.0, 0.0, 0.0, speed=1.0), np.array([[22.3, 0.0, 0.3]]))
+    assert not chk.hits_agents(CarState(20.0, 0.0, 0.0), np.array([[22.1, 0.0, 0.3]]))
+    assert not chk.hits_agents(CarState(20.0, 0.0, 0.0, speed=-0.5), np.array([[22.1, 0.0, 0.3]]))
     bridge = CollisionChecker(bridge_scene, car)
     assert not bridge.in_water(CarState(0.0, 0.0, 0.0)) and bridge.obstacle_hits(CarState(0.0, 0.0, 0.0)).size == 0
     assert bridge.obstacle_hits(CarState(0.0, 1.8, 0.0)).size > 0  # the railing at y = 2.5
@@ -364,6 +369,33 @@ def test_casting_only_the_scans_rays_gives_the_same_scan(pattern):
             a, b = full.step(np.array([1.0, 0.5])), lean.step(np.array([1.0, 0.5]))
     with pytest.raises(ConfigError):
         Lidar3D(full.scene, replace(cfg, scan_rays_only=True))  # the rays depend on the scan they are cast for
+
+
+
+def test_the_safety_scan_sees_what_falls_between_the_scans_beams():
+    """With `safety_scan`, every ray is cast and the safety scan (180 bins of 2 deg) is each
+    bin's nearest in-band return: a 0.4 m post 6 m ahead at 5 deg (between the scan's
+    beams at 0 and 10 deg, outside their 2 deg windows) is in the safety scan at its range,
+    and not in the scan, whose beams are the safety scan's every fifth bin."""
+    from dataclasses import replace
+
+    from shapely.geometry import box as shapely_box
+
+    from semnav.world.model import Obstacle
+
+    world = cross_intersection()
+    bearing = math.radians(5.0)
+    post = shapely_box(-0.2, -0.2, 0.2, 0.2)
+    x, y = -30.0 + 6.0 * math.cos(bearing), 6.0 * math.sin(bearing)
+    world = replace(world, obstacles=world.obstacles + [Obstacle("clutter", shapely.affinity.translate(post, x, y))])
+    cfg = Sim3DConfig(lidar=replace(LidarConfig(), range_noise=0.0), safety_scan=True)
+    step = Sim3D(world, cfg).reset(-30.0, 0.0, 0.0)
+    assert step.safety_scan.shape == (180,)
+    np.testing.assert_array_equal(step.scan, step.safety_scan[::5])
+    assert step.safety_scan[2] == pytest.approx(5.8, abs=0.15)  # the bin of 4-6 deg: the post's face
+    assert step.scan[0] > 10.0 and step.scan[1] > 10.0  # the scan's beams at 0 and 10 deg miss it
+    with pytest.raises(ConfigError):
+        Sim3DConfig(lidar=LidarConfig(scan_rays_only=True), safety_scan=True)  # the bins between beams unseen
 
 
 # --- many cars at once ---------------------------------------------------------------------

@@ -65,6 +65,9 @@ class BatchSim:
         self.vel = np.zeros((n, 2))
         self.yaw = np.zeros(n)
         self.t = 0.0
+        # (robots of world k, its agents): in contact at the last sense (a contact counts once, as it begins)
+        self._agent_contact = [np.zeros((len(g), 0 if d is None else len(d.paths)), dtype=bool)
+                               for g, d in zip(self._groups, self.dynamic)]
 
     @property
     def dt(self) -> float:
@@ -87,12 +90,16 @@ class BatchSim:
             self.fleet.place(np.arange(self.n), self.pos, self.yaw, speed)
             self._read_fleet()
         self.t = 0.0
+        for contact in self._agent_contact:
+            contact[:] = False
         return self.sense()
 
     def reset_robots(self, idx: np.ndarray, pos: np.ndarray, yaw: np.ndarray) -> None:
         self.pos[idx] = pos
         self.yaw[idx] = yaw
         self.vel[idx] = 0.0
+        for group, contact in zip(self._groups, self._agent_contact):
+            contact[np.isin(group, idx)] = False
         if self.fleet is not None:
             self.fleet.place(idx, self.pos[idx], self.yaw[idx])
 
@@ -145,11 +152,9 @@ class BatchSim:
         for k in np.unique(self.world_of[idx]):
             mine = self.world_of[idx] == k
             disks = self.dynamic[k].disks(self.t) if self.dynamic[k] is not None else None
-            if self.fleet is None:
-                hit, wet = self._disk_contacts(k, idx[mine], disks)
-            else:
-                hit, wet = self._car_contacts(k, idx[mine], disks)
-            out[mine] = hit | wet
+            contacts = self._disk_contacts if self.fleet is None else self._car_contacts
+            hit, touch, _, wet = contacts(k, idx[mine], disks)
+            out[mine] = hit | touch.any(axis=1) | wet
         return out
 
     def _read_fleet(self) -> None:
@@ -168,30 +173,35 @@ class BatchSim:
             p = self.pos[idx]
             scan[idx] = self.casters[k].scan(p, self.yaw[idx], disks)
             behaviour[idx] = self.labellers[k](p, self.yaw[idx])
-            if self.fleet is None:
-                collided[idx], hazard[idx] = self._disk_contacts(k, idx, disks)
-            else:
-                collided[idx], hazard[idx] = self._car_contacts(k, idx, disks)
+            contacts = self._disk_contacts if self.fleet is None else self._car_contacts
+            hit, touch, closing, hazard[idx] = contacts(k, idx, disks)
+            # A contact with an agent is the robot's collision when it begins while the robot
+            # closes on the agent (the agents never yield, and pass through a robot they walk into).
+            begins = touch & ~self._agent_contact[k]
+            self._agent_contact[k] = touch
+            collided[idx] = hit | (begins & closing).any(axis=1)
         return SimStep(scan, behaviour, collided, hazard)
 
-    def _disk_contacts(self, k: int, idx: np.ndarray, disks: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """The disk within its radius of a wall or of a moving agent it closes on (see
-        `semnav.world.clutter.closing_on`), or over water."""
+    def _disk_contacts(self, k: int, idx: np.ndarray, disks: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        """(the disk within its radius of a wall, (len(idx), K) touching each moving agent,
+        closing on it (`semnav.world.clutter.closing_on`), over water)."""
         p = self.pos[idx]
         hit = self.casters[k].min_distance(p) < self.robot.radius
+        touch = closing = np.zeros((len(idx), 0 if disks is None else len(disks)), dtype=bool)
         if disks is not None and len(disks):
             offsets = disks[None, :, :2] - p[:, None, :]
-            gap = np.linalg.norm(offsets, axis=2) - disks[None, :, 2]
-            hit |= ((gap < self.robot.radius) & closing_on(self.vel[idx], offsets)).any(axis=1)
-        return hit, self.worlds[k].in_hazard(p, self.robot.radius)
+            touch = np.linalg.norm(offsets, axis=2) - disks[None, :, 2] < self.robot.radius
+            closing = closing_on(self.vel[idx], offsets)
+        return hit, touch, closing, self.worlds[k].in_hazard(p, self.robot.radius)
 
-    def _car_contacts(self, k: int, idx: np.ndarray, disks: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-        """The rectangle footprint: its edge within OUTLINE_SPACING / 2 of a wall (so no
-        wall crosses it unseen), a moving agent's disk overlapping the box that the car
-        closes on (`semnav.world.clutter.closing_on`), or an edge point over water."""
+    def _car_contacts(self, k: int, idx: np.ndarray, disks: np.ndarray | None) -> tuple[np.ndarray, ...]:
+        """The rectangle footprint, as `_disk_contacts`: its edge within OUTLINE_SPACING / 2
+        of a wall (so no wall crosses it unseen), each moving agent's disk overlapping the
+        box and whether the car closes on it, an edge point over water."""
         edge = self.fleet.outline(OUTLINE_SPACING)[idx]  # (K, P, 2)
         flat = edge.reshape(-1, 2)
         hit = (self.casters[k].min_distance(flat) < OUTLINE_SPACING / 2).reshape(edge.shape[:2]).any(axis=1)
+        touch = closing = np.zeros((len(idx), 0 if disks is None else len(disks)), dtype=bool)
         if disks is not None and len(disks):
             c, s = np.cos(self.yaw[idx])[:, None], np.sin(self.yaw[idx])[:, None]
             d = disks[None, :, :2] - self.pos[idx][:, None, :]
@@ -199,6 +209,6 @@ class BatchSim:
             car = self.fleet.car
             outside = np.hypot(np.maximum(np.abs(along) - car.length / 2, 0.0),
                                 np.maximum(np.abs(across) - car.width / 2, 0.0))  # 0 inside the box
-            hit |= ((outside < disks[None, :, 2]) & closing_on(self.vel[idx], d)).any(axis=1)
+            touch, closing = outside < disks[None, :, 2], closing_on(self.vel[idx], d)
         wet = self.worlds[k].in_hazard(flat).reshape(edge.shape[:2]).any(axis=1)
-        return hit, wet
+        return hit, touch, closing, wet

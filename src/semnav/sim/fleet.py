@@ -11,7 +11,7 @@ from one `Sim3D`) both satisfy `Fleet`, so that one runner
 | velocity    | (N, 2)      | m/s     | world-frame velocity (odometry)                      |
 | scan        | (N, n_beams)| m       | the ScanSpec scan; all NaN for a robot not sensed    |
 | behaviour   | (N,)        | id      | ground-truth vocabulary id at the robot              |
-| collided    | (N,)        | bool    | footprint touched an obstacle or a moving agent      |
+| collided    | (N,)        | bool    | footprint touched an obstacle, or began to touch a moving agent while closing on it |
 | in_hazard   | (N,)        | bool    | footprint (the car: a wheel) over water              |
 | safety_scan | (N, n_bins) or None | m | a denser scan for the safety filter, where the simulator gives one |
 """

@@ -88,18 +88,23 @@ class CollisionChecker:
             return cand
         return cand[box_triangle_overlap(center, axes, half, self.triangles[cand])]
 
-    def hits_agents(self, state: CarState, disks: np.ndarray | None) -> bool:
-        """Does the footprint touch any agent disk (K, 3: x, y, radius) that the car closes
-        on? (Standing, or backing away, it is walked into: `semnav.world.clutter.closing_on`.)"""
+    def agent_contacts(self, state: CarState, disks: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """((K,) whether the footprint touches each agent disk (K, 3: x, y, radius), (K,)
+        whether the car closes on it: `semnav.world.clutter.closing_on`)."""
         if disks is None or len(disks) == 0:
-            return False
+            return np.zeros(0, dtype=bool), np.zeros(0, dtype=bool)
         c, s = np.cos(state.yaw), np.sin(state.yaw)
         d = disks[:, :2] - (state.x, state.y)
         local = np.column_stack([d @ (c, s), d @ (-s, c)])
         half = np.array([self.car.length / 2, self.car.width / 2])
         nearest = np.clip(local, -half, half)
         touching = np.linalg.norm(local - nearest, axis=1) < disks[:, 2]
-        return bool(np.any(touching & closing_on(state.velocity(self.car)[None, :], d[None])[0]))
+        return touching, closing_on(state.velocity(self.car)[None, :], d[None])[0]
+
+    def hits_agents(self, state: CarState, disks: np.ndarray | None) -> bool:
+        """Does the footprint touch an agent disk (K, 3: x, y, radius) that the car closes on?"""
+        touching, closing = self.agent_contacts(state, disks)
+        return bool(np.any(touching & closing))
 
     def in_water(self, state: CarState) -> bool:
         """Is any wheel over water (a hazard, not a deck)?"""

@@ -14,7 +14,8 @@
 The tracking controller turns the acceleration into steering and throttle.
 
 An episode ends (the caller's decision) on a collision: the body box touching an obstacle
-triangle or a moving agent, or a wheel over water. Ground-truth behaviour labels come
+triangle, or a contact with a moving agent that begins while the car closes on it
+(`semnav.world.clutter.closing_on`), or a wheel over water. Ground-truth behaviour labels come
 from the 2D world's labeller at the car's centre and heading.
 
 Many cars in one scene (forks of one `Sim3D`) step together with `step_many`: every car's
@@ -110,6 +111,7 @@ class Sim3D:
         self.dynamic = dynamic
         self.state = CarState(0.0, 0.0, 0.0)
         self.t = 0.0
+        self.agent_contact = np.zeros(0, dtype=bool)  # (K,) touching each agent at the last observation
 
     def fork(self, seed: int) -> "Sim3D":
         """Another car in the same scene: shares the mesh, ray caster, collision index and
@@ -122,6 +124,7 @@ class Sim3D:
         other.controller = TrackingController(self.cfg.car, self.cfg.controller)
         other.state = CarState(0.0, 0.0, 0.0)
         other.t = 0.0
+        other.agent_contact = np.zeros(0, dtype=bool)
         return other
 
     def disks(self) -> np.ndarray:
@@ -132,6 +135,7 @@ class Sim3D:
         self.controller.reset()
         self.t = 0.0
         self.lidar.frame = 0
+        self.agent_contact = np.zeros(0, dtype=bool)
         return self.observe()
 
     def sensor_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -147,9 +151,17 @@ class Sim3D:
         scan, safety = scans[0], (bins[0] if self.cfg.safety_scan else None)
         s = self.state
         behaviour = int(self.labeller(np.array([[s.x, s.y]]), np.array([s.yaw]))[0])
-        collided = self.collision.obstacle_hits(s).size > 0 or self.collision.hits_agents(s, disks)
+        collided = self.collision.obstacle_hits(s).size > 0 or self.collides_with_agents(s, disks)
         return Step3D(scan, cloud, behaviour, bool(collided), self.collision.in_water(s), s,
                       s.velocity(self.cfg.car), self.t, safety)
+
+    def collides_with_agents(self, state: CarState, disks: np.ndarray) -> bool:
+        """Whether a contact with an agent begins now while the car closes on it (the agents
+        never yield, and pass through a car they walk into); remembers the contacts."""
+        touching, closing = self.collision.agent_contacts(state, disks)
+        before = self.agent_contact if len(self.agent_contact) == len(touching) else np.zeros_like(touching)
+        self.agent_contact = touching
+        return bool(np.any(touching & ~before & closing))
 
     def step(self, accel: np.ndarray) -> Step3D:
         """Apply one world-frame acceleration command for one control period."""
@@ -195,7 +207,7 @@ def observe_many(sims: Sequence[Sim3D], sense: Sequence[bool] | None = None) -> 
     out = []
     for k, (s, st, d, scan, cloud, b) in enumerate(zip(sims, states, disks, scans, clouds, behaviours)):
         frame = (origins[k], rotations[k])
-        collided = s.collision.obstacle_hits(st, frame).size > 0 or s.collision.hits_agents(st, d)
+        collided = s.collision.obstacle_hits(st, frame).size > 0 or s.collides_with_agents(st, d)
         out.append(Step3D(scan, cloud, int(b), bool(collided), s.collision.in_water(st), st, st.velocity(cfg.car), s.t,
                           safety[k] if cfg.safety_scan else None))
     return out

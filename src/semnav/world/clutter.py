@@ -16,10 +16,11 @@ CLUTTER_SIZE = (0.6, 1.5)  # m, side of a clutter box
 MAX_CLUTTER = 2000  # boxes: placing each checks the others, so 10^4 already takes minutes (issue 17)
 CLEAR_PASSAGE = 2.2  # m kept free either side of every road's centre line
 # m/s: a robot closing on an agent slower than this is not moving into it. The scripted
-# agents never yield, so one walks into a robot that stands or backs away from it; the
-# simulators count a contact with an agent as the robot's collision only while the robot
-# closes on it (`closing_on`), as nuPlan counts only at-fault collisions (not those of a
-# stopped ego, nor being run into from behind).
+# agents never yield: one walks into a robot that stands or backs away from it, and on
+# through it. The simulators count a contact with an agent as the robot's collision when
+# it begins while the robot closes on the agent (`closing_on`), as nuPlan counts only
+# at-fault collisions (not those of a stopped ego, nor being run into from behind), once
+# each, when they begin.
 STANDSTILL_SPEED = 0.1
 
 
