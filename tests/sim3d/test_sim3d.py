@@ -320,6 +320,28 @@ def test_collision_checker(building_scene, bridge_scene):
     assert bridge.in_water(CarState(0.0, 8.0, 0.0))
 
 
+
+def test_an_agent_walking_through_a_standing_car_is_no_collision_and_driving_into_one_is():
+    """The scripted agents never yield: one walks into and on through a car that stands, which
+    is not the car's collision; a car that drives into an agent collides, once."""
+    from semnav.world.clutter import DynamicAgents
+
+    agents = DynamicAgents(paths=(np.array([[-30.0, 0.0], [-45.0, 0.0]]),), speeds=np.array([1.2]),
+                           radii=np.array([0.4]), phases=np.array([0.0]))
+    standing = Sim3D(cross_intersection(), dynamic=agents)
+    standing.reset(-40.0, 0.0, 0.0)
+    touched = []
+    for _ in range(120):  # the agent reaches the nose after 6.3 s and is through by 10.3 s
+        step = standing.step(np.zeros(2))
+        assert not step.collided
+        touched.append(bool(standing.agent_contact.any()))
+    assert any(touched) and not touched[-1]
+    driving = Sim3D(cross_intersection(), dynamic=agents)
+    driving.reset(-40.0, 0.0, 0.0)
+    hits = [driving.step(np.array([1.0, 0.0])).collided for _ in range(60)]
+    assert sum(hits) == 1
+
+
 def test_sim_drives_down_a_road():
     sim = Sim3D(cross_intersection())
     step = sim.reset(-40.0, 0.0, 0.0)

@@ -89,7 +89,7 @@ def run_transfer_command(args) -> int:
     methods = [m.strip() for m in args.methods.split(",") if m.strip()]
     for m in methods:
         method_factory(m, "car")  # unknown names fail here, before any work
-    cfg = replace(TRANSFER_SIM, lidar=replace(LidarConfig.preset(args.lidar), scan_rays_only=True))
+    cfg = replace(TRANSFER_SIM, lidar=LidarConfig.preset(args.lidar))  # every ray: the safety scan reads them
     tables = [t.strip() for t in args.tables.split(",") if t.strip()]
     if not methods or not tables:
         raise ConfigError("--methods and --tables must each name at least one entry")

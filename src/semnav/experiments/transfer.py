@@ -54,7 +54,6 @@ from semnav.maps.missions import Mission, MissionConfig
 from semnav.maps.overhead import OverheadMap
 from semnav.maps.plan import Plan
 from semnav.nav.method import Method
-from semnav.sim3d.lidar import LidarConfig
 from semnav.sim3d.sim import Sim3D, Sim3DConfig, Sim3DFleet
 from semnav.sim.car import ControllerConfig
 from semnav.sim.dynamics import RobotConfig
@@ -62,8 +61,12 @@ from semnav.vocabulary import BEHAVIOURS
 
 CAR_START_CLEARANCE = 2.1  # m: half the car's diagonal (1.9 m x 0.85 m) plus margin
 CAR_MISSIONS = MissionConfig(start_clearance=CAR_START_CLEARANCE)
-# The methods read the 36-beam scan, never the cloud: cast only the rays that can reach it
-# (the same scans from 40% of the rays, `semnav.sim3d.lidar.scan_ray_mask`). The tracking
+# The semantic method reads the 36-beam scan, and its safety filter the safety scan (every
+# ray's nearest in-band return per 2 deg bin): the 36 beams' 2 deg windows leave a 0.6 m
+# box unseen until it is about 3 m away, and 15 of the 20 dynamic-clutter missions of the
+# eighth session ended in a collision, most with a box or an agent the scan never showed.
+# (Without the safety scan, `LidarConfig(scan_rays_only=True)` casts 40% of the rays for
+# the same scans; the baseline, which reads no scan, has no LiDAR simulated.) The tracking
 # controller emulates the 2D double integrator the policies were trained on, its 2 m/s
 # speed clip included (the car could do 2.5 m/s: at that speed it was carried through the
 # turns the disk's policies start late; validation missions, mission seed 1, long: suburban
