@@ -161,6 +161,10 @@ def car_safe_accelerations(scans: np.ndarray, yaw: np.ndarray, velocity: np.ndar
     course = yaw[:, None] + offsets[None, :]
     others = cruise[:, None, None] * np.stack([np.cos(course), np.sin(course)], axis=2)
     candidates = np.concatenate([commanded[:, None, :], others], axis=1)  # (N, K, 2)
+    # Only what one command can reach: the controller moves its desired velocity by at most
+    # its accel_max * dt per axis a step, so a candidate beyond is checked where it would end.
+    step = ctl.accel_max * cfg.dt
+    candidates = base[:, None, :] + np.clip(candidates - base[:, None, :], -step, step)
     moving = np.zeros(scans.shape, dtype=bool) if moving is None else np.asarray(moving, dtype=bool)
     ok = _sweep_clear(scans, moving, speed, candidates, reversing, yaw, spec, car, ctl, cfg)  # (N, K)
     distance = np.linalg.norm(candidates - commanded[:, None, :], axis=2)
