@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+import shapely
+import shapely.affinity
 
 from semnav.errors import ConfigError
 from semnav.sensors.pc2scan import PointCloudToScanConfig, pointcloud_to_scan
@@ -307,8 +309,11 @@ def test_collision_checker(building_scene, bridge_scene):
     # building west face at x = 80: the car's nose (centre + 1.9 m) reaches it between 77.9 and 78.3
     assert chk.obstacle_hits(CarState(77.9, 0.0, 0.0)).size == 0
     assert chk.obstacle_hits(CarState(78.3, 0.0, 0.0)).size > 0
-    assert chk.hits_agents(CarState(20.0, 0.0, 0.0), np.array([[22.1, 0.0, 0.3]]))
-    assert not chk.hits_agents(CarState(20.0, 0.0, 0.0), np.array([[22.3, 0.0, 0.3]]))
+    # An agent touching the nose counts while the car drives at it, not while it stands or backs away.
+    assert chk.hits_agents(CarState(20.0, 0.0, 0.0, speed=1.0), np.array([[22.1, 0.0, 0.3]]))
+    assert not chk.hits_agents(CarState(20.0, 0.0, 0.0, speed=1.0), np.array([[22.3, 0.0, 0.3]]))
+    assert not chk.hits_agents(CarState(20.0, 0.0, 0.0), np.array([[22.1, 0.0, 0.3]]))
+    assert not chk.hits_agents(CarState(20.0, 0.0, 0.0, speed=-0.5), np.array([[22.1, 0.0, 0.3]]))
     bridge = CollisionChecker(bridge_scene, car)
     assert not bridge.in_water(CarState(0.0, 0.0, 0.0)) and bridge.obstacle_hits(CarState(0.0, 0.0, 0.0)).size == 0
     assert bridge.obstacle_hits(CarState(0.0, 1.8, 0.0)).size > 0  # the railing at y = 2.5
@@ -333,6 +338,28 @@ def test_fleet_collision_checks_equal_the_checks_car_by_car(building_scene, brid
         wet = [chk.in_water(s) for s in states]
         assert chk.in_water_many(states).tolist() == wet
     assert any(wet) and not all(wet)
+
+
+def test_an_agent_walking_through_a_standing_car_is_no_collision_and_driving_into_one_is():
+    """The scripted agents never yield: one walks into and on through a car that stands, which
+    is not the car's collision; a car that drives into an agent collides, once."""
+    from semnav.world.clutter import DynamicAgents
+
+    agents = DynamicAgents(paths=(np.array([[-30.0, 0.0], [-45.0, 0.0]]),), speeds=np.array([1.2]),
+                           radii=np.array([0.4]), phases=np.array([0.0]))
+    standing = Sim3D(cross_intersection(), dynamic=agents)
+    standing.reset(-40.0, 0.0, 0.0)
+    touched = []
+    for _ in range(120):  # the agent reaches the nose after 6.3 s and is through by 10.3 s
+        step = standing.step(np.zeros(2))
+        assert not step.collided
+        touched.append(bool(standing.agent_contact.any()))
+    assert any(touched) and not touched[-1]
+    driving = Sim3D(cross_intersection(), dynamic=agents)
+    driving.reset(-40.0, 0.0, 0.0)
+    hits = [driving.step(np.array([1.0, 0.0])).collided for _ in range(60)]
+    assert sum(hits) == 1
+
 
 def test_sim_drives_down_a_road():
     sim = Sim3D(cross_intersection())
@@ -424,6 +451,32 @@ def test_rays_on_an_edge_give_no_bearings():
     on_sector_edge = np.array([[math.cos(math.radians(4.0)), math.sin(math.radians(4.0)), 0.0]])
     assert edge_clear_bearings(on_bin_edge, cfg, spec) is None
     assert edge_clear_bearings(on_sector_edge, cfg, spec) is None
+
+
+def test_the_safety_scan_sees_what_falls_between_the_scans_beams():
+    """With `safety_scan`, every ray is cast and the safety scan (180 bins of 2 deg) is each
+    bin's nearest in-band return: a 0.4 m post 6 m ahead at 5 deg (between the scan's
+    beams at 0 and 10 deg, outside their 2 deg windows) is in the safety scan at its range,
+    and not in the scan, whose beams are the safety scan's every fifth bin."""
+    from dataclasses import replace
+
+    from shapely.geometry import box as shapely_box
+
+    from semnav.world.model import Obstacle
+
+    world = cross_intersection()
+    bearing = math.radians(5.0)
+    post = shapely_box(-0.2, -0.2, 0.2, 0.2)
+    x, y = -30.0 + 6.0 * math.cos(bearing), 6.0 * math.sin(bearing)
+    world = replace(world, obstacles=world.obstacles + [Obstacle("clutter", shapely.affinity.translate(post, x, y))])
+    cfg = Sim3DConfig(lidar=replace(LidarConfig(), range_noise=0.0), safety_scan=True)
+    step = Sim3D(world, cfg).reset(-30.0, 0.0, 0.0)
+    assert step.safety_scan.shape == (180,)
+    np.testing.assert_array_equal(step.scan, step.safety_scan[::5])
+    assert step.safety_scan[2] == pytest.approx(5.8, abs=0.15)  # the bin of 4-6 deg: the post's face
+    assert step.scan[0] > 10.0 and step.scan[1] > 10.0  # the scan's beams at 0 and 10 deg miss it
+    with pytest.raises(ConfigError):
+        Sim3DConfig(lidar=LidarConfig(scan_rays_only=True), safety_scan=True)  # the bins between beams unseen
 
 
 # --- many cars at once ---------------------------------------------------------------------

@@ -3,6 +3,7 @@
 | observation | shape | unit | meaning                                                     |
 |-------------|-------|------|-------------------------------------------------------------|
 | scan        | (36,) | m    | ScanSpec scan made from the point cloud (pointcloud_to_laserscan) |
+| safety_scan | (180,)| m    | with `Sim3DConfig.safety_scan`: every ray's nearest in-band return per 2 deg bin |
 | velocity    | (2,)  | m/s  | world-frame velocity of the car's centre                    |
 | yaw         | ()    | rad  | body heading, world frame                                    |
 
@@ -13,7 +14,8 @@
 The tracking controller turns the acceleration into steering and throttle.
 
 An episode ends (the caller's decision) on a collision: the body box touching an obstacle
-triangle or a moving agent, or a wheel over water. Ground-truth behaviour labels come
+triangle, or a contact with a moving agent that begins while the car closes on it
+(`semnav.world.clutter.closing_on`), or a wheel over water. Ground-truth behaviour labels come
 from the 2D world's labeller at the car's centre and heading.
 
 Many cars in one scene (forks of one `Sim3D`) step together with `step_many`: every car's
@@ -34,7 +36,7 @@ from semnav.sim.car import CarConfig, CarState, ControllerConfig, TrackingContro
 from semnav.sim.fleet import FleetFrame
 from semnav.sim.labeller import GroundTruthLabeller
 from semnav.sim3d.collision import CollisionChecker
-from semnav.sim3d.lidar import Cloud, Lidar3D, LidarConfig, capture_many, cloud_to_scan, clouds_to_scans
+from semnav.sim3d.lidar import Cloud, Lidar3D, LidarConfig, capture_many, clouds_to_scans_and_bins, safety_spec
 from semnav.sim3d.scene import Scene3D, SceneConfig, build_scene
 from semnav.sim3d.chassis import chassis_frame, chassis_frames
 from semnav.world.clutter import DynamicAgents
@@ -55,10 +57,19 @@ class Sim3DConfig:
     lidar: LidarConfig = field(default_factory=LidarConfig)
     spec: ScanSpec = field(default_factory=ScanSpec)
     backend: str = "embree"  # ray casting library: embree (default), open3d, numpy (reference)
+    # Also give the dense scan a safety filter needs (`lidar.safety_spec`): the 36-beam scan
+    # samples 4 deg in every 10, and a 0.6 m box between two beams stays unseen until it is
+    # about 3 m away, nearer than a car at 2 m/s can stop. Needs every ray cast.
+    safety_scan: bool = False
+
+    def __post_init__(self) -> None:
+        if self.safety_scan and self.lidar.scan_rays_only:
+            raise ConfigError("Sim3DConfig.safety_scan needs every ray: set LidarConfig.scan_rays_only=False")
 
     def to_dict(self) -> dict:
         return {"scene": self.scene.to_dict(), "car": self.car.to_dict(), "controller": vars(self.controller),
-                "lidar": self.lidar.to_dict(), "spec": self.spec.to_dict(), "backend": self.backend}
+                "lidar": self.lidar.to_dict(), "spec": self.spec.to_dict(), "backend": self.backend,
+                "safety_scan": self.safety_scan}
 
 
 @dataclass
@@ -73,6 +84,7 @@ class Step3D:
     state: CarState
     velocity: np.ndarray  # (2,) m/s world frame
     t: float  # s since reset
+    safety_scan: np.ndarray | None = None  # (n_bins,) float32 m, with Sim3DConfig.safety_scan
 
 
 def agent_cylinders(disks: np.ndarray, scene: Scene3D) -> np.ndarray:
@@ -99,6 +111,7 @@ class Sim3D:
         self.dynamic = dynamic
         self.state = CarState(0.0, 0.0, 0.0)
         self.t = 0.0
+        self.agent_contact = np.zeros(0, dtype=bool)  # (K,) touching each agent at the last observation
 
     def fork(self, seed: int) -> "Sim3D":
         """Another car in the same scene: shares the mesh, ray caster, collision index and
@@ -111,6 +124,7 @@ class Sim3D:
         other.controller = TrackingController(self.cfg.car, self.cfg.controller)
         other.state = CarState(0.0, 0.0, 0.0)
         other.t = 0.0
+        other.agent_contact = np.zeros(0, dtype=bool)
         return other
 
     def disks(self) -> np.ndarray:
@@ -121,6 +135,7 @@ class Sim3D:
         self.controller.reset()
         self.t = 0.0
         self.lidar.frame = 0
+        self.agent_contact = np.zeros(0, dtype=bool)
         return self.observe()
 
     def sensor_pose(self) -> tuple[np.ndarray, np.ndarray]:
@@ -132,12 +147,21 @@ class Sim3D:
         disks = self.disks()
         position, rot = self.sensor_pose()
         cloud = self.lidar.capture(position, rot, agent_cylinders(disks, self.scene))
-        scan = cloud_to_scan(cloud, self.cfg.spec, self.cfg.lidar)
+        scans, bins = clouds_to_scans_and_bins([cloud], self.cfg.spec, self.cfg.lidar)
+        scan, safety = scans[0], (bins[0] if self.cfg.safety_scan else None)
         s = self.state
         behaviour = int(self.labeller(np.array([[s.x, s.y]]), np.array([s.yaw]))[0])
-        collided = self.collision.obstacle_hits(s).size > 0 or self.collision.hits_agents(s, disks)
+        collided = self.collision.obstacle_hits(s).size > 0 or self.collides_with_agents(s, disks)
         return Step3D(scan, cloud, behaviour, bool(collided), self.collision.in_water(s), s,
-                      s.velocity(self.cfg.car), self.t)
+                      s.velocity(self.cfg.car), self.t, safety)
+
+    def collides_with_agents(self, state: CarState, disks: np.ndarray) -> bool:
+        """Whether a contact with an agent begins now while the car closes on it (the agents
+        never yield, and pass through a car they walk into); remembers the contacts."""
+        touching, closing = self.collision.agent_contacts(state, disks)
+        before = self.agent_contact if len(self.agent_contact) == len(touching) else np.zeros_like(touching)
+        self.agent_contact = touching
+        return bool(np.any(touching & ~before & closing))
 
     def step(self, accel: np.ndarray) -> Step3D:
         """Apply one world-frame acceleration command for one control period."""
@@ -173,10 +197,11 @@ def observe_many(sims: Sequence[Sim3D], sense: Sequence[bool] | None = None) -> 
     sensed = [i for i, v in enumerate(sense) if v]
     clouds = [Cloud(np.zeros((0, 3)), np.zeros(0, np.int64))] * len(sims)
     scans = np.full((len(sims), cfg.spec.n_beams), np.nan, np.float32)
+    safety = np.full((len(sims), safety_spec(cfg.spec, cfg.lidar).n_beams), np.nan, np.float32)
     if sensed:
         captured = capture_many([sims[i].lidar for i in sensed], sensors[sensed], rotations[sensed],
                                 [agent_cylinders(disks[i], scene) for i in sensed])
-        scans[sensed] = clouds_to_scans(captured, cfg.spec, cfg.lidar)
+        scans[sensed], safety[sensed] = clouds_to_scans_and_bins(captured, cfg.spec, cfg.lidar)
         for i, cloud in zip(sensed, captured):
             clouds[i] = cloud
     behaviours = sims[0].labeller(np.array([[st.x, st.y] for st in states]), np.array([st.yaw for st in states]))
@@ -184,9 +209,11 @@ def observe_many(sims: Sequence[Sim3D], sense: Sequence[bool] | None = None) -> 
     contact = collision.obstacle_contacts(states, (origins, rotations))
     water = collision.in_water_many(states)
     out = []
-    for s, st, d, scan, cloud, b, hit, wet in zip(sims, states, disks, scans, clouds, behaviours, contact, water):
-        collided = hit or collision.hits_agents(st, d)
-        out.append(Step3D(scan, cloud, int(b), bool(collided), bool(wet), st, st.velocity(cfg.car), s.t))
+    for k, (s, st, d, scan, cloud, b, hit, wet) in enumerate(zip(sims, states, disks, scans, clouds, behaviours,
+                                                                  contact, water)):
+        collided = hit or s.collides_with_agents(st, d)
+        out.append(Step3D(scan, cloud, int(b), bool(collided), bool(wet), st, st.velocity(cfg.car), s.t,
+                          safety[k] if cfg.safety_scan else None))
     return out
 
 
@@ -233,4 +260,5 @@ class Sim3DFleet:
         return FleetFrame(np.array([(st.state.x, st.state.y, st.state.yaw) for st in steps]),
                           np.array([st.velocity for st in steps]), np.array([st.scan for st in steps]),
                           np.array([st.behaviour for st in steps]), np.array([st.collided for st in steps]),
-                          np.array([st.in_water for st in steps]))
+                          np.array([st.in_water for st in steps]),
+                          np.array([st.safety_scan for st in steps]) if self.cars[0].cfg.safety_scan else None)
