@@ -279,8 +279,9 @@ class SemanticNavigator:
         of the filter's returns move, or None."""
         accel = np.zeros((len(navigators), 2))
         asks: dict[int, tuple[object, list[int], list[tuple[int, int, int, float]]]] = {}
-        # driven robots by (safety config, scan layout, safety scan length: 0 for none)
-        filtered: dict[tuple[int, int, int], list[int]] = {}
+        # driven robots by (safety config, scan layout, safety scan length: 0 for none), by
+        # value: each navigator of a fleet holds its own equal config, and one call serves them all
+        filtered: dict[tuple[SafetyConfig, ScanSpec, int], list[int]] = {}
         for k, nav in enumerate(navigators):
             request = nav._advance(labels[k], confidence[k], velocity[k], scans[k], yaw[k])
             if request is None:
@@ -292,7 +293,7 @@ class SemanticNavigator:
             entry[2].append(request)
             if nav.config.safety is not None:
                 layout = 0 if dense[k] is None else len(dense[k][0])
-                filtered.setdefault((id(nav.config.safety), id(nav.spec), layout), []).append(k)
+                filtered.setdefault((nav.config.safety, nav.spec, layout), []).append(k)
         for policy, members, requests in asks.values():
             cur, start, goal, bearing = (np.array(col) for col in zip(*requests))
             accel[members] = policy.act(scans[members], velocity[members], yaw[members], cur, start, goal, bearing)
