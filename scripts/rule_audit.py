@@ -101,25 +101,30 @@ ABLATIONS: dict[str, Ablation] = {
 }
 
 
-def trial_groups(table: str, trials: int) -> dict[tuple, list]:
-    """The semantic trials of `table`, by cell (missions of one cell run in one batch)."""
+def trial_groups(table: str, trials: int, conditions: tuple[str, ...] = ()) -> dict[tuple, list]:
+    """The semantic trials of `table` (of its `conditions` only, if any), by cell (missions
+    of one cell run in one batch)."""
     groups: dict[tuple, list] = {}
     for t in table_trials(table, ReproduceConfig(trials=trials, methods=("semantic",))):
-        groups.setdefault(t.cell, []).append(t)
+        if not conditions or t.condition in conditions:
+            groups.setdefault(t.cell, []).append(t)
     return groups
 
 
-def run(rule: str, table: str, trials: int) -> None:
+def run(rule: str, table: str, trials: int, conditions: tuple[str, ...] = (), missions_of: str = "") -> None:
+    """Run `rule`'s ablation on the missions it can act on (those of rule `missions_of`, if
+    given: the reference on just the missions that an ablation runs)."""
     ablation = ABLATIONS[rule]
     config = ablation.off(NavigatorConfig())
+    acts_on = ABLATIONS[missions_of or rule].acts_on
     classifier, policies = default_models()
     out = OUT / table / rule
     out.mkdir(parents=True, exist_ok=True)
     t_start, n_run = time.time(), 0
-    for cell, group in trial_groups(table, trials).items():
+    for cell, group in trial_groups(table, trials, conditions).items():
         t0 = group[0]
         missions = condition_missions(t0.town, t0.clutter, t0.plan, t0.seed, trials)
-        todo = [t for t in group if ablation.acts_on(missions[t.index].plan) and not (out / f"{t.key}.json").exists()]
+        todo = [t for t in group if acts_on(missions[t.index].plan) and not (out / f"{t.key}.json").exists()]
         if not todo:
             continue
         world, omap, dynamic = condition_scene(t0.town, t0.clutter)
@@ -156,15 +161,21 @@ def compare(table: str, trials: int) -> list[dict]:
         common = [k for k in abl if k in ref]
         lost = sum(ref[k]["success"] and not abl[k]["success"] for k in common)
         gained = sum(abl[k]["success"] and not ref[k]["success"] for k in common)
+        lost_as: dict[str, int] = {}  # the ablation's failure reasons on the missions it lost
+        for k in common:
+            if ref[k]["success"] and not abl[k]["success"]:
+                lost_as[abl[k]["reason"]] = lost_as.get(abl[k]["reason"], 0) + 1
         tasks: dict[str, list[int]] = {}
         for k in common:
-            row = tasks.setdefault(f"{keys[k].plan}/{ref[k]['task']}", [0, 0, 0])
+            cell = f"{keys[k].plan}/{ref[k]['task']}" if table == "heldout" else f"{keys[k].condition} {keys[k].plan}"
+            row = tasks.setdefault(cell, [0, 0, 0])  # per task on the held-out sets, per cell on a table
             row[0] += ref[k]["success"]
             row[1] += abl[k]["success"]
             row[2] += 1
         rows.append({"rule": rule, "what": ABLATIONS[rule].what, "n": len(common),
                      "with": sum(ref[k]["success"] for k in common), "without": sum(abl[k]["success"] for k in common),
-                     "lost": lost, "gained": gained, "p": mcnemar_p(lost, gained), "by_task": tasks})
+                     "lost": lost, "gained": gained, "p": mcnemar_p(lost, gained), "lost_as": lost_as,
+                     "by_task": tasks})
     return rows
 
 
@@ -174,17 +185,19 @@ def main() -> None:
     parser.add_argument("--rules", default="reference", help=f"comma-separated, of {', '.join(ABLATIONS)}")
     parser.add_argument("--table", default="heldout", help="heldout, table1, table2 or table3")
     parser.add_argument("--trials", type=int, default=10, help="missions per cell")
+    parser.add_argument("--conditions", default="", help="comma-separated conditions of the table (default: all)")
+    parser.add_argument("--missions-of", default="", help="run only the missions this rule can act on")
     args = parser.parse_args()
     if args.action == "run":
         for rule in args.rules.split(","):
-            run(rule, args.table, args.trials)
+            run(rule, args.table, args.trials, tuple(c for c in args.conditions.split(",") if c), args.missions_of)
         return
     rows = compare(args.table, args.trials)
     (OUT / args.table / "compare.json").write_text(json.dumps(rows, indent=1))
     for r in rows:
         tasks = ", ".join(f"{t} {a}/{b} of {n}" for t, (a, b, n) in sorted(r["by_task"].items()))
         print(f"{r['rule']}: with {r['with']}/{r['n']}, without {r['without']}/{r['n']} "
-              f"(lost {r['lost']}, gained {r['gained']}, p={r['p']:.3f}); {tasks}")
+              f"(lost {r['lost']}, gained {r['gained']}, p={r['p']:.3f}; lost as {r['lost_as']}); {tasks}")
 
 
 if __name__ == "__main__":
