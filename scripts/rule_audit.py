@@ -62,10 +62,6 @@ def _facade(**kw):
     return lambda c: replace(c, facade=replace(c.facade, **kw))
 
 
-def _settle(**kw):
-    return lambda c: replace(c, settle=replace(c.settle, **kw))
-
-
 ABLATIONS: dict[str, Ablation] = {
     "reference": Ablation("the navigator as shipped", lambda c: c),
     "skip": Ablation("SKIP: a later step's goal counts past a missed road", _cursor(skip_ahead=0),
@@ -92,8 +88,6 @@ ABLATIONS: dict[str, Ablation] = {
     "facade_steer": Ablation("steer along the wall in the plan's sense", _facade(steer=False), _rounds_building),
     "facade_guard": Ablation("turn round a robot travelling against the sense", _facade(guard=False),
                              _rounds_building),
-    "credit_beyond": Ablation("time read beyond the final region counts as settling",
-                              _settle(credit_beyond=False)),
     "open_way": Ablation("hand the policy the open way nearest the bearing on roads and cores",
                          lambda c: replace(c, steering=replace(c.steering, open_way=False))),
     "lost_watchdog": Ablation("give up after 60 s in an unrelated behaviour (off: 1e9 s)",

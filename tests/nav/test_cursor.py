@@ -10,7 +10,7 @@ import pytest
 from semnav.errors import ConfigError
 from semnav.maps.plan import Plan, PlanStep
 from semnav.nav.cursor import (CursorConfig, Phase, PlanCursor, SettleConfig, Transition, beyond_final, bend_entry,
-                               heading_agrees, reached_step, returned_too_soon, time_beyond_before_final)
+                               heading_agrees, reached_step, returned_too_soon)
 from semnav.nav.geometry import Wall
 from semnav.nav.navigator import NavigatorConfig
 from semnav.nav.smoothing import SmoothingConfig, TravelAverage
@@ -139,14 +139,11 @@ def test_the_final_region_passed_unnamed_ends_the_plan_after_beyond_time():
     assert got[-1][:2] == (Phase.FOLLOW, 1)
 
 
-def test_beyond_final_and_the_time_read_beyond_before_the_final_region():
+def test_beyond_final_is_the_next_landmarks_entry():
     final = PlanStep("exit_bridge", "road", 0.0)
     assert beyond_final(final, "enter_intersection")  # the next junction's arm
     assert not beyond_final(final, "approach_bridge")  # the bridge's own approach, seen from its exit road
     assert not beyond_final(final, "exit_bridge")  # the final step's start
-    runs = [(0.0, "exit_bridge"), (1.0, "enter_intersection"), (1.75, "road")]
-    assert time_beyond_before_final(runs, 2.0, final) == 0.75
-    assert time_beyond_before_final(runs[:2], 2.0, final) == 1.0  # the final not named yet: up to now
 
 
 def test_heading_gate_needs_travel_within_tolerance_of_the_bearing():

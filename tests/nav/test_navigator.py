@@ -371,29 +371,6 @@ def test_settling_along_a_final_facade_ends_at_its_middle():
         assert len(policy.calls) == driven  # x = 0.5 .. 5.0 driven, stopped from x = 5.5
 
 
-def _settling_calls(beyond_steps, credit):
-    """Policy calls after the final road is named, when `beyond_steps` readings of a region
-    beyond it (the next junction's arm) came just before: 1 s of settling at 10 Hz."""
-    cfg = NavigatorConfig(cursor=undwelt(confirm_steps=1), smoothing=RAW,
-                          settle=SettleConfig(duration_open=1.0, beyond_steps=100, credit_beyond=credit))
-    labels = ["approach_bridge", "on_bridge", "exit_bridge"] + ["enter_intersection"] * beyond_steps + ["road"] * 30
-    nav, policies = navigator(labels, cfg)
-    run(nav, 3 + beyond_steps)
-    before = len(policies["bridge"].calls)
-    run(nav, 30)
-    return len(policies["bridge"].calls) - before
-
-
-def test_time_read_beyond_the_final_region_counts_as_settling():
-    """A road read as the next junction's arm for 0.4 s before it is named as road has
-    been driven for 0.4 s: 0.6 s of settling are left. Read so for 1.2 s, longer than the
-    settling, the robot brakes at once. Without the credit it settles the full second."""
-    assert _settling_calls(0, True) == 10
-    assert _settling_calls(4, True) == 6
-    assert _settling_calls(12, True) == 0
-    assert _settling_calls(4, False) == _settling_calls(12, False) == 10
-
-
 def test_in_a_junction_core_the_policy_is_steered_down_the_open_arm_nearest_the_bearing():
     """Crossing a four-way core eastwards with the exit's bearing 20 deg (a rotated map
     puts it between the east and north arms): the policy is handed the open beam nearest
@@ -418,14 +395,14 @@ def test_a_final_road_never_named_ends_after_beyond_time_read_beyond_it():
     1 s of that on the final step (beyond_time) the plan is done and the robot brakes;
     with the rule off it keeps driving the last pair's policy."""
     labels = ["approach_bridge", "on_bridge", "exit_bridge"] + ["enter_intersection"] * 40
-    for credit in (True, False):
-        cfg = NavigatorConfig(cursor=undwelt(confirm_steps=1, beyond_time=1.0 if credit else None), smoothing=RAW,
+    for rule_on in (True, False):
+        cfg = NavigatorConfig(cursor=undwelt(confirm_steps=1, beyond_time=1.0 if rule_on else None), smoothing=RAW,
                               settle=SettleConfig(duration_open=1.0, beyond_steps=100))
         nav, policies = navigator(labels, cfg)
         states = run(nav, 3 + 9)
         assert states[-1].subgoal == 2 and len(policies["bridge"].calls) == 12
         states = run(nav, 30, velocity=(0.0, 0.0))
-        if credit:
+        if rule_on:
             assert len(policies["bridge"].calls) == 12 and states[-1].status is Status.DONE
         else:
             assert len(policies["bridge"].calls) == 42 and states[-1].status is Status.RUNNING

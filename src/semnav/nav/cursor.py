@@ -41,9 +41,7 @@ SETTLE: once the plan's final behaviour is confirmed, the robot drives on for up
 `SettleConfig.duration` (`duration_open` into road or open space, whose edges the
 classifier names a few metres early) unless it reads the next region for `beyond_steps`
 or, along a final facade, the scan shows it level with the wall's middle (SETTLE_END).
-Time spent reading the region beyond the final one just before it was named (a road read
-as the next bridge's approach) counts as settling (`credit_beyond`). BRAKE: the navigator
-brakes; below `done_speed` it is DONE.
+BRAKE: the navigator brakes; below `done_speed` it is DONE.
 """
 
 from __future__ import annotations
@@ -115,8 +113,6 @@ class SettleConfig:
     duration: float = 4.0  # s the last policy keeps driving after the final behaviour is confirmed ...
     duration_open: float = 4.0  # s ... when that behaviour is road or open space (large, fuzzy edges)
     beyond_steps: int = 8  # smoothed steps in a region beyond the final one that end settling
-    credit_beyond: bool = True  # time spent reading a region beyond the final one just before the final one
-    #                        was named counts as settling (a road read as the next bridge's approach until near its end)
     done_speed: float = 0.05  # m/s below which a braking robot has stopped
 
     def __post_init__(self) -> None:
@@ -249,19 +245,6 @@ def beyond_final(final: PlanStep, behaviour: str) -> bool:
             and LANDMARK_OF[behaviour] != LANDMARK_OF[final.start])
 
 
-def time_beyond_before_final(runs: list[tuple[float, str]], t: float, final: PlanStep) -> float:
-    """Seconds the smoothed behaviour read a region beyond the final one, without a break,
-    just before the current run of the final one (or before `t`, s): a road read as the
-    next bridge's approach until near its end. That driving was in the final region or
-    past it."""
-    runs = list(runs)
-    final_from = runs.pop()[0] if runs and runs[-1][1] == final.goal else t
-    beyond_from = final_from
-    while runs and beyond_final(final, runs[-1][1]):
-        beyond_from = runs.pop()[0]
-    return final_from - beyond_from
-
-
 def settle_duration(final: PlanStep, config: SettleConfig) -> float:
     """s to settle into the final region: longer into road and open space, whose edges the
     classifier names a few metres early."""
@@ -318,7 +301,6 @@ class PlanCursor:
     position: int = 0
     reason: str = ""  # why DONE or FAILED
     advanced_at: float = 0.0  # s, when the cursor last moved to another step
-    settled_before: float = 0.0  # s of settling already done before the final behaviour was named
     beyond: int = 0  # consecutive steps read in a behaviour past the plan's final one
     arms: int = 0  # most open directions seen while reading in_intersection during a crossing
     facade_ref: float | None = None  # rad, the way along the plan's first facade of this building, in its sense
@@ -430,8 +412,7 @@ class PlanCursor:
         `beyond_steps`, or, along a final facade, level with the wall's middle."""
         if self.phase is not Phase.SETTLE:
             return None
-        settled_for = t - self.advanced_at + self.settled_before
-        if settled_for < settle_duration(self.final, self.settle_config) \
+        if t - self.advanced_at < settle_duration(self.final, self.settle_config) \
                 and self.beyond < self.settle_config.beyond_steps and not self._at_final_facade_middle(ranges):
             return None
         self.phase = Phase.BRAKE
@@ -481,9 +462,6 @@ class PlanCursor:
         self.back_since = None
         if self.position >= len(self.steps):
             self.phase = Phase.SETTLE
-            if self.settle_config.credit_beyond:
-                self.settled_before = min(time_beyond_before_final(behaviour_runs(self.history), t, self.final),
-                                          t - self.advanced_at)
         self.advanced_at = t
         self._confirming = _Confirmation()
         if self.position >= len(self.steps) or self.steps[self.position].goal not in CROSSING_GOALS:
