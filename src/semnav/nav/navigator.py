@@ -356,7 +356,6 @@ class SemanticNavigator:
                               policy, self.status, self.cursor.reason, self.cursor.phase)
 
 
-@lru_cache(maxsize=1)
 @lru_cache(maxsize=8)
 def _safety_spec(spec: ScanSpec, n_beams: int) -> ScanSpec:
     """The layout of a safety scan of `n_beams` from the sensor of `spec`: beam 0 on its beam 0."""
@@ -365,6 +364,7 @@ def _safety_spec(spec: ScanSpec, n_beams: int) -> ScanSpec:
     return ScanSpec(n_beams=n_beams, range_max=spec.range_max, angle_min=spec.angle_min)
 
 
+@lru_cache(maxsize=1)
 def default_models():
     """(classifier, {landmark: policy}): the shipped perception model and disk policies."""
     import torch

@@ -217,8 +217,8 @@ def _sweep_clear(ranges: np.ndarray, moving: np.ndarray, speed: np.ndarray, desi
     if not moving.any():
         return clear
     stop_time = cfg.car_reaction + np.abs(speed) / cfg.car_decel  # (N,) s until the car stands
-    walk = cfg.moving if cfg.moving is not None else MovingConfig(closing_speed=0.0, lookahead=0.0)
-    reach = walk.closing_speed * (stop_time + walk.lookahead)
+    walk = cfg.moving
+    reach = np.zeros_like(stop_time) if walk is None else walk.closing_speed * (stop_time + walk.lookahead)
     nearest_mover = np.where(mover, gap, np.inf).min(axis=3)  # (N, K, S)
     keeps_away = (nearest_mover >= cfg.car_margin + reach[:, None, None]) | (nearest_mover >= nearest_mover[..., :1] - 1e-6)
     return clear & keeps_away.all(axis=2)
