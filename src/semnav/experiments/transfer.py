@@ -63,8 +63,8 @@ CAR_START_CLEARANCE = 2.1  # m: half the car's diagonal (1.9 m x 0.85 m) plus ma
 CAR_MISSIONS = MissionConfig(start_clearance=CAR_START_CLEARANCE)
 # The semantic method reads the 36-beam scan, and its safety filter the safety scan (every
 # ray's nearest in-band return per 2 deg bin): the 36 beams' 2 deg windows leave a 0.6 m
-# box unseen until it is about 3 m away, and 15 of the 20 dynamic-clutter missions of the
-# eighth session ended in a collision, most with a box or an agent the scan never showed.
+# box unseen until it is about 3 m away (validation, dynamic clutter, mission seed 1: two of
+# seven collisions were with boxes the scan first showed 1.2-1.6 m from the car).
 # (Without the safety scan, `LidarConfig(scan_rays_only=True)` casts 40% of the rays for
 # the same scans; the baseline, which reads no scan, has no LiDAR simulated.) The tracking
 # controller emulates the 2D double integrator the policies were trained on, its 2 m/s
